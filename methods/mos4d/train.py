@@ -14,13 +14,18 @@ Parameters (``--param``): n_scans 10, dt 0.1, voxel_size 0.1, max_range 50, plan
 (8 comma-free widths as ``8-16-32-64-64-32-16-8``), init_dim 8, lr 1e-4, weight_decay 1e-4,
 samples_per_epoch 200, val_windows 24, budget_s none, threads none, pos_weight 1 (weight of
 moving points in the loss; 1 is the paper's plain BCE, larger values counter the imbalance
-of short runs).
+of short runs), init none (a weights file to start from instead of random weights: fine-tuning,
+e.g. a window variant or another domain started from ``mos4d_urban.pt``; the architecture must
+match), poses true (``false`` stacks past scans without their poses: the paper's ablation [D]),
+loss_scans ``all`` (the paper: every scan of the window is supervised) or ``current`` (only the
+newest scan: the single-output ablation [E]; run such weights with ``strategy=online``).
 """
 
 from __future__ import annotations
 
 import math
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -28,7 +33,7 @@ import torch
 
 from mos4d_bench.datasets import open_sequence
 from mos4d_bench.methods.mos4d.method import moving_logit
-from mos4d_bench.methods.mos4d.network import MinkUNet14, forward_points
+from mos4d_bench.methods.mos4d.network import MinkUNet14, forward_points, load_checkpoint
 from mos4d_bench.methods.mos4d.window import ScanBuffer
 from mos4d_bench.training import (Checkpointer, CurveLog, TrainConfig, confusion, hardware, iou, progress,
                                   seed_everything, write_model_card)
@@ -36,17 +41,27 @@ from mos4d_bench.training import (Checkpointer, CurveLog, TrainConfig, confusion
 DEFAULTS: dict[str, Any] = {
     "n_scans": 10, "dt": 0.1, "voxel_size": 0.1, "max_range": 50.0, "planes": "8-16-32-64-64-32-16-8", "init_dim": 8,
     "lr": 1e-4, "weight_decay": 1e-4, "samples_per_epoch": 200, "val_windows": 24, "budget_s": None, "threads": None,
-    "pos_weight": 1.0,
+    "pos_weight": 1.0, "init": None, "poses": True, "loss_scans": "all",
 }
 
 
-def window_sample(seq, end: int, n_scans: int, skip: int, max_range: float) -> tuple[np.ndarray, np.ndarray]:
+def as_bool(value: Any) -> bool:
+    """``--param`` values arrive as text: ``false``/``0``/``no`` are False."""
+    if isinstance(value, str):
+        if value.lower() not in ("true", "false", "1", "0", "yes", "no"):
+            raise ValueError(f"expected true or false, got {value!r}")
+        return value.lower() in ("true", "1", "yes")
+    return bool(value)
+
+
+def window_sample(seq, end: int, n_scans: int, skip: int, max_range: float,
+                  poses: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """(P, 4) xyzt in the frame of scan ``end`` and (P,) labels for a window ending there.
 
     Stacked by the method's own :class:`ScanBuffer`, so training and inference see the
     same 4D cloud.
     """
-    buffer = ScanBuffer(n_scans, 1, use_poses=True, max_range=max_range)
+    buffer = ScanBuffer(n_scans, 1, use_poses=poses, max_range=max_range)
     labels = []
     for i in [end - k * skip for k in range(n_scans)][::-1]:
         scan = seq[i]
@@ -77,12 +92,15 @@ def build_model(p: dict[str, Any]) -> MinkUNet14:
 
 def train(config: TrainConfig) -> dict[str, Any]:
     p = {**DEFAULTS, **config.params}
+    p["poses"] = as_bool(p["poses"])
+    if p["loss_scans"] not in ("all", "current"):
+        raise ValueError(f"loss_scans must be 'all' or 'current', got {p['loss_scans']!r}")
     if p["threads"]:
         torch.set_num_threads(int(p["threads"]))
     seed_everything(config.seed)
     out = config.out
     out.mkdir(parents=True, exist_ok=True)
-    open_ = lambda s: open_sequence(config.data, s, format=config.format)  # noqa: E731
+    open_ = lambda s: open_sequence(config.data, s, format=config.format)
     train_seqs, val_seqs = [open_(s) for s in config.train], [open_(s) for s in config.val]
     skip = max(1, round(p["dt"] / train_seqs[0].scan_period))
     first = (int(p["n_scans"]) - 1) * skip
@@ -95,13 +113,18 @@ def train(config: TrainConfig) -> dict[str, Any]:
     optimizer = torch.optim.Adam(model.parameters(), lr=float(p["lr"]), weight_decay=float(p["weight_decay"]))
     ckpt, epochs = Checkpointer(out), config.epochs or 20
     state = ckpt.load_last(model, optimizer) if config.resume else None
+    init = None
+    if p["init"] and state is None:  # a resumed run already holds its (fine-tuned) weights
+        init = resolve_init(p["init"])
+        load_checkpoint(model, init)
     epoch, step, best, elapsed = (state["epoch"], state["step"], state["best_iou"], state["elapsed_s"]) if state else (0, 0, -1.0, 0.0)
     curves = CurveLog(out, resume=state is not None)
     rng = np.random.default_rng(config.seed + 1000 * epoch)
     sitting = started = time.monotonic()  # `sitting` times the epoch, `started` the session's budget
     budget = float(p["budget_s"]) if p["budget_s"] else math.inf
-    bundle_config = {k: p[k] for k in ("n_scans", "dt", "voxel_size", "max_range", "init_dim")} | {
+    bundle_config = {k: p[k] for k in ("n_scans", "dt", "voxel_size", "max_range", "init_dim", "poses", "loss_scans")} | {
         "planes": [int(v) for v in str(p["planes"]).split("-")]}
+    window = lambda seq, end: window_sample(seq, end, int(p["n_scans"]), skip, float(p["max_range"]), p["poses"])
 
     while epoch < epochs:
         model.train()
@@ -109,7 +132,9 @@ def train(config: TrainConfig) -> dict[str, Any]:
         losses = []
         for j in progress(order, description=f"epoch {epoch + 1}/{epochs}"):
             k, end = train_ends[j]
-            points, labels = window_sample(train_seqs[k], end, int(p["n_scans"]), skip, float(p["max_range"]))
+            points, labels = window(train_seqs[k], end)
+            if p["loss_scans"] == "current":  # [E]: only the newest scan is supervised
+                labels = np.where(points[:, 3] == 0, labels, -1)
             points = augment(points, rng)
             target = torch.from_numpy(labels.astype(np.float32))
             logit = moving_logit(forward_points(model, torch.from_numpy(points), float(p["voxel_size"])))
@@ -124,7 +149,7 @@ def train(config: TrainConfig) -> dict[str, Any]:
             if time.monotonic() - started > budget:
                 break
         finished_epoch = len(losses) == len(order)
-        val_iou = validate(model, val_seqs, val_ends, int(p["n_scans"]), skip, p)
+        val_iou = validate(model, val_seqs, val_ends, window, p)
         elapsed += time.monotonic() - sitting
         sitting = time.monotonic()
         if finished_epoch:
@@ -142,20 +167,43 @@ def train(config: TrainConfig) -> dict[str, Any]:
     card = {"method": "mos4d", "command": config.command(), "data": str(config.data), "train": config.train,
             "val": config.val, "seed": config.seed, "epochs_done": epoch, "steps": step, "val_iou_online": best,
             "training_time_s": round(elapsed, 1), "params": bundle_config, "hardware": hardware(),
+            "pos_weight": float(p["pos_weight"]), "init": init_record(p["init"]),
             "finished": epoch >= epochs}
     write_model_card(out / "best", card, "4DMOS (mos4d) weights")
     return card
 
 
 @torch.no_grad()
-def validate(model: MinkUNet14, seqs, ends, n_scans: int, skip: int, p: dict[str, Any]) -> float:
+def validate(model: MinkUNet14, seqs, ends, window, p: dict[str, Any]) -> float:
     """Online IoU_MOS over the newest scan of each validation window."""
     model.eval()
     counts = np.zeros(3, np.int64)
     for k, end in ends:
-        points, labels = window_sample(seqs[k], end, n_scans, skip, float(p["max_range"]))
+        points, labels = window(seqs[k], end)
         logit = moving_logit(forward_points(model, torch.from_numpy(points), float(p["voxel_size"]))).numpy()
         current = points[:, 3] == 0
         counts += confusion(logit[current] > 0, labels[current])
     model.train()
     return iou(*counts)
+
+
+def resolve_init(init: str | Path) -> Path:
+    """The weights file named by ``init``: a path, or a file name in the shipped weights folder."""
+    from mos4d_bench.methods.mos4d.method import WEIGHTS_DIR
+
+    path = Path(str(init)).expanduser()
+    if not path.is_file() and len(path.parts) == 1 and (WEIGHTS_DIR / path).is_file():
+        path = WEIGHTS_DIR / path
+    if not path.is_file():
+        raise FileNotFoundError(f"init: weights file {path} not found")
+    return path.resolve()
+
+
+def init_record(init: Any) -> dict[str, str] | None:
+    """Which weights a fine-tuned model started from (path and sha256), for its model card."""
+    if not init:
+        return None
+    from mos4d_bench.suite_models import file_sha256
+
+    path = resolve_init(init)
+    return {"path": str(path), "sha256": file_sha256(path)}
