@@ -5,7 +5,8 @@ A backend takes the cells still to run and reports each one as it is written
 depend on the backend: every cell and sequence is seeded from its config alone.
 
 - ``local`` (default): ``jobs=1`` runs cells one after another in this process; ``jobs>1``
-  in a pool of spawned processes (nothing leaks from this process into them).
+  in a pool of spawned processes (nothing leaks from this process into them), each with
+  ``cpu_count // jobs`` torch threads, so that the pool does not oversubscribe the cores.
 - ``ray``: one Ray task per sequence of every cell (``pip install "mos4d-bench[ray]"``).
   ``address`` joins a running cluster (``ray start --head`` on one machine, ``ray start
   --address HEAD:6379`` on the others, then ``--address HEAD:6379`` or ``auto`` here);
@@ -20,6 +21,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import multiprocessing
+import os
 import tempfile
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -48,7 +50,9 @@ class LocalBackend:
             for cell in cells:
                 on_done(cell, suites_runner.run_cell(cell, logger=self.logger, force=force))
             return
-        with ProcessPoolExecutor(max_workers=self.jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        threads = max(1, (os.cpu_count() or 1) // self.jobs)
+        with ProcessPoolExecutor(max_workers=self.jobs, mp_context=multiprocessing.get_context("spawn"),
+                                 initializer=_limit_threads, initargs=(threads,)) as pool:
             futures = {pool.submit(suites_runner.run_cell, cell, None, force): cell for cell in cells}
             for future in as_completed(futures):
                 cell = futures[future]
@@ -57,6 +61,13 @@ class LocalBackend:
                 except Exception as exc:  # the worker itself died
                     path = suites_runner.record_failure(cell, exc, traceback.format_exc())
                 on_done(cell, path)
+
+
+def _limit_threads(threads: int) -> None:
+    """Pool initializer: the torch intra-op threads of one worker."""
+    import torch
+
+    torch.set_num_threads(threads)
 
 
 def _read_tree(folder: Path) -> dict[str, bytes]:
