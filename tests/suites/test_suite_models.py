@@ -170,7 +170,13 @@ def test_every_repository_suite_loads_and_expands(tmp_path):
     assert {(c["params"]["n_scans"], c["params"]["dt"]) for c in sweep} == {(2, 0.1), (5, 0.1), (10, 0.1), (5, 0.2), (5, 0.3)}
     assert all(c["params"]["cache"].endswith("mos4d-logits") for c in sweep)
     ablation = {c["id"]: c["params"] for c in counts["ablation-v1"]}
-    assert set(ablation) == {"online", "window", "latest", "bayes", "D-no-poses"} and ablation["D-no-poses"]["poses"] is False
+    assert set(ablation) == {"online", "window", "latest", "bayes", "bayes-p0.25", "D-no-poses", "D-no-poses-test-only",
+                             "E-single-output"}
+    assert ablation["D-no-poses"]["poses"] is False and ablation["E-single-output"]["strategy"] == "online"
+    # [D] and [E] are their own models, trained by the suite's [train] sections
+    suite = load_suite(REPO / "suites" / "ablation-v1.toml")
+    assert suite["train"]["mos4d-urban-noposes"]["params"]["poses"] is False
+    assert suite["train"]["mos4d-urban-single"]["params"]["loss_scans"] == "current"
     test_cells = counts["semantickitti-test-v1"]
     assert all(c["export_predictions"] and c["submission_zip"] for c in test_cells)
     apollo = counts["apollo-v1"][0]["dataset"]
