@@ -68,6 +68,10 @@ def claim_generalization(boards: dict[str, pd.DataFrame]) -> dict[str, Any]:
             f"{best['cell']} {best['iou_final']:.4f}")
     if park is not None and park["iou_final"] > 0:
         text += f"; park-trained 4DMOS {park['iou_final']:.4f} (urban-trained keeps {urban['iou_final'] / park['iou_final']:.0%})"
+    for other in sorted({c.split("_train=")[0] for c in ok["cell"] if "_train=" in c} - {"mos4d"}):
+        o_urban, o_park = _row(ok, f"{other}_train=urban"), _row(ok, f"{other}_train=park")
+        if o_urban is not None and o_park is not None and o_park["iou_final"] > 0:
+            text += f"; {other} keeps {o_urban['iou_final'] / o_park['iou_final']:.0%} ({o_urban['iou_final']:.4f} vs {o_park['iou_final']:.4f})"
     bench = _row(_ok(boards.get("synthetic-benchmark-v1")), "mos4d")
     if bench is not None:
         text += f"; the same model on urban {bench['iou_final']:.4f}"

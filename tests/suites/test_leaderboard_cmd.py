@@ -86,12 +86,14 @@ def test_claims_hold_fail_or_say_they_did_not_run():
                                          {"cell": "oracle", "method": "oracle", "iou_final": 1.0, "oracle": True}]),
         "synthetic-generalization-v1": board([{"cell": "mos4d_train=urban", "method": "mos4d", "iou_final": 0.4},
                                               {"cell": "lmnet_train=urban", "method": "lmnet", "iou_final": 0.45},
-                                              {"cell": "mos4d_train=park", "method": "mos4d", "iou_final": 0.6}]),
+                                              {"cell": "mos4d_train=park", "method": "mos4d", "iou_final": 0.6},
+                                              {"cell": "lmnet_train=park", "method": "lmnet", "iou_final": 0.9}]),
         "ablation-v1": board([{"cell": "bayes", "method": "mos4d", "iou_final": 0.3, "status": "failed", "error": "no weights"}]),
     }
     first, second, third = check_claims(boards)
     assert first["verdict"] == "holds" and "0.7000" in first["numbers"] and "lmnet 0.5000" in first["numbers"]
     assert second["verdict"] == "does not hold" and "keeps 67%" in second["numbers"] and "on urban 0.7000" in second["numbers"]
+    assert "lmnet keeps 50% (0.4500 vs 0.9000)" in second["numbers"]
     assert third["verdict"] == "not run" and "no weights" in third["numbers"]
 
 
