@@ -32,6 +32,7 @@ import numpy as np
 import torch
 
 from mos4d_bench.datasets import open_sequence
+from mos4d_bench.method import parse_value
 from mos4d_bench.methods.mos4d.method import moving_logit
 from mos4d_bench.methods.mos4d.network import MinkUNet14, forward_points, load_checkpoint
 from mos4d_bench.methods.mos4d.window import ScanBuffer
@@ -46,11 +47,12 @@ DEFAULTS: dict[str, Any] = {
 
 
 def as_bool(value: Any) -> bool:
-    """``--param`` values arrive as text: ``false``/``0``/``no`` are False."""
+    """A boolean parameter; text (a ``TrainConfig`` built by hand) goes through the CLI's own parser."""
     if isinstance(value, str):
-        if value.lower() not in ("true", "false", "1", "0", "yes", "no"):
+        parsed = parse_value(value)
+        if not isinstance(parsed, bool) and parsed not in (0, 1):
             raise ValueError(f"expected true or false, got {value!r}")
-        return value.lower() in ("true", "1", "yes")
+        return bool(parsed)
     return bool(value)
 
 
@@ -113,9 +115,8 @@ def train(config: TrainConfig) -> dict[str, Any]:
     optimizer = torch.optim.Adam(model.parameters(), lr=float(p["lr"]), weight_decay=float(p["weight_decay"]))
     ckpt, epochs = Checkpointer(out), config.epochs or 20
     state = ckpt.load_last(model, optimizer) if config.resume else None
-    init = None
-    if p["init"] and state is None:  # a resumed run already holds its (fine-tuned) weights
-        init = resolve_init(p["init"])
+    init = resolve_init(p["init"]) if p["init"] else None
+    if init is not None and state is None:  # a resumed run already holds its (fine-tuned) weights
         load_checkpoint(model, init)
     epoch, step, best, elapsed = (state["epoch"], state["step"], state["best_iou"], state["elapsed_s"]) if state else (0, 0, -1.0, 0.0)
     curves = CurveLog(out, resume=state is not None)
@@ -167,7 +168,7 @@ def train(config: TrainConfig) -> dict[str, Any]:
     card = {"method": "mos4d", "command": config.command(), "data": str(config.data), "train": config.train,
             "val": config.val, "seed": config.seed, "epochs_done": epoch, "steps": step, "val_iou_online": best,
             "training_time_s": round(elapsed, 1), "params": bundle_config, "hardware": hardware(),
-            "pos_weight": float(p["pos_weight"]), "init": init_record(p["init"]),
+            "pos_weight": float(p["pos_weight"]), "init": init_record(init),
             "finished": epoch >= epochs}
     write_model_card(out / "best", card, "4DMOS (mos4d) weights")
     return card
@@ -199,11 +200,10 @@ def resolve_init(init: str | Path) -> Path:
     return path.resolve()
 
 
-def init_record(init: Any) -> dict[str, str] | None:
+def init_record(path: Path | None) -> dict[str, str] | None:
     """Which weights a fine-tuned model started from (path and sha256), for its model card."""
-    if not init:
+    if path is None:
         return None
     from mos4d_bench.suite_models import file_sha256
 
-    path = resolve_init(init)
     return {"path": str(path), "sha256": file_sha256(path)}

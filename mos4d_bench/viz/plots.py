@@ -30,11 +30,7 @@ def grid_bar_chart(board: pd.DataFrame, path: str | Path, title: str = "final Io
     ax.set_ylim(0, 1.05)
     ax.set_title(title)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def sweep_plot(board: pd.DataFrame, x: str, y: str, series: list[str], path: str | Path, title: str = "",
@@ -74,6 +70,13 @@ def sweep_plot(board: pd.DataFrame, x: str, y: str, series: list[str], path: str
     ax.set_title(title, fontsize=9)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def _save(fig, path: str | Path) -> Path:
+    """Lay out, write at the leaderboard's resolution and free the figure."""
+    import matplotlib.pyplot as plt
+
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=120)
