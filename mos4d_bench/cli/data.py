@@ -21,10 +21,15 @@ console = Console()
 def from_weights(name: str) -> str:
     """The settings a method with default parameters takes from its weights (``describe`` has them all)."""
     from mos4d_bench.method import make_method
+    from mos4d_bench.weights import WeightsError
 
     try:
         method = make_method(name)
-    except Exception as exc:  # missing weights or an optional package: say so in one cell
+    except WeightsError as exc:  # its default weights are missing or unreadable
+        return f"(weights: {type(exc).__name__})"
+    except ValueError:  # it cannot run without parameters (predictions: dir=...): nothing to read from weights
+        return "- (needs parameters: mos4d-bench describe NAME)"
+    except Exception as exc:  # an optional package is missing: say so in one cell
         return f"({type(exc).__name__})"
     keys = [k for k, v in method.param_sources().items() if v == "weights" and not k.startswith("weights_")]
     return ", ".join(k for k in keys if k not in ("variant", "mean", "std")) or "-"

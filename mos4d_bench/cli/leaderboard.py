@@ -31,6 +31,10 @@ def leaderboard_command(
     address: str | None = typer.Option(None, "--address", help="Ray cluster address."),
     train_missing: bool = typer.Option(False, "--train-missing",
                                        help="Train the models the suites need that have no weights."),
+    readme: Path | None = typer.Option(None, "--readme",
+                                       help="Also refresh this Markdown file's tables copied from OUT "
+                                            "(each introduced by 'copied from [..](OUT/NAME.md)').",
+                                       file_okay=True, dir_okay=False),
 ) -> None:
     """Regenerate the leaderboard: each suite's CSV and Markdown (with provenance), plots, claims and an index."""
     from mos4d_bench.report.check import check as check_tables
@@ -48,7 +52,7 @@ def leaderboard_command(
         raise typer.Exit(1 if problems else 0)
     chosen = backend if backend == "local" else make_backend(backend, address=address)
     options = {} if gather_only else {"jobs": jobs, "backend": chosen, "train_missing": train_missing}
-    written = build(names, out=out, runs=runs, run=not gather_only, data=data, suites_folder=suites_dir,
-                    on_suite=lambda name: err.print(f"[cyan]suite {name}[/cyan]"), **options)
+    written = build(names, out=out, runs=runs, run=not gather_only, data=data, suites_folder=suites_dir, readme=readme,
+                    on_suite=lambda name: err.print(f"[cyan]suite {name}[/cyan]"), on_note=err.print, **options)
     for path in written:
         typer.echo(str(path))

@@ -27,6 +27,8 @@ def summary_table(summary: dict, title: str) -> Table:
         value = summary.get(key)
         if value is None and key.startswith(("iou", "precision", "recall", "f1")):
             value = "n/a (no labelled scans)"
+        elif value is None and key.startswith(("latency", "hz")):  # imported labels: computed elsewhere
+            value = "not measured" if not method.get("timed", True) else "n/a (no timed step)"
         table.add_row(key, f"{value:.4f}" if isinstance(value, float) else str(value))
     return table
 

@@ -95,15 +95,21 @@ def write_index(entries: list[dict[str, Any]], out: Path) -> Path:
 
 def build(suites: list[str] | None = None, out: str | Path = "leaderboard", runs: str | Path = "runs/leaderboard",
           run: bool = True, data: str | Path | None = None, on_suite: Callable[[str], None] | None = None,
-          suites_folder: str | Path | None = None, **run_options: Any) -> list[Path]:
+          suites_folder: str | Path | None = None, readme: str | Path | None = None,
+          on_note: Callable[[str], None] | None = None, **run_options: Any) -> list[Path]:
     """Run or gather every chosen suite, write its report, the claims and the index; returns the files written.
 
     ``suites`` are names or files; by default every suite in ``suites_folder`` (the repository's
-    ``suites/``) that declares ``[report] leaderboard = true``.
+    ``suites/``) that declares ``[report] leaderboard = true``. With a subset, the other default
+    suites keep their committed tables in ``OUT``: the index lists them from their ``NAME.csv``,
+    and ``claims.md`` is re-judged only when every suite a claim rests on was gathered in this
+    build (the per-scan counts behind its paired intervals live in the runs, not in ``OUT``), else kept.
+    ``readme``: a Markdown file whose tables copied from ``OUT`` are refreshed (:mod:`.readme`).
     """
     out, runs = Path(out), Path(runs)
     folder = Path(suites_folder) if suites_folder else None
-    loaded = {name: load_suite(find_suite(name, folder)) for name in (suites or leaderboard_suites(folder))}
+    defaults = leaderboard_suites(folder)
+    loaded = {name: load_suite(find_suite(name, folder)) for name in (suites or defaults)}
     boards: dict[str, pd.DataFrame] = {}
     shown: dict[str, dict[str, Any]] = {}
 
@@ -125,12 +131,43 @@ def build(suites: list[str] | None = None, out: str | Path = "leaderboard", runs
         stem = Path(suite["path"]).stem
         scans[stem] = scans_of(suite, board, runs / stem)
         written += write_suite_report(suite, board, out, runs / stem, other, data, scans[stem])
-        entries.append({"name": suite["name"], "stem": stem, "paper": (suite.get("report") or {}).get("paper"),
-                        "board": board})
-    evidence = Evidence({k: with_params(v) for k, v in boards.items()}, shown, scans)
-    written.append(write_claims(evidence, out, f"Intervals: {Bootstrap().describe()} (unless a suite says otherwise)."))
+        entries.append(_entry(suite, board))
+    kept = [load_suite(path) for path in defaults if Path(path).stem not in boards]
+    entries += [_entry(suite, committed) for suite in kept
+                if (committed := committed_board(out, Path(suite["path"]).stem)) is not None]
+    entries.sort(key=lambda e: (e["order"], e["stem"]))  # as the default leaderboard orders suites
+    unjudged = [Path(s["path"]).stem for s in kept if (s.get("report") or {}).get("claims")]
+    if unjudged and (out / "claims.md").is_file():
+        if on_note:
+            on_note(f"{out / 'claims.md'} kept: its claims rest on {', '.join(unjudged)}, not gathered in this build")
+    else:
+        evidence = Evidence({k: with_params(v) for k, v in boards.items()}, shown, scans)
+        written.append(write_claims(evidence, out,
+                                    f"Intervals: {Bootstrap().describe()} (unless a suite says otherwise)."))
     written.append(write_index(entries, out))
+    if readme is not None:
+        from mos4d_bench.report.readme import sync_copies
+
+        if sync_copies(readme, out):
+            written.append(Path(readme))
     return written
+
+
+def _entry(suite: dict[str, Any], board: pd.DataFrame) -> dict[str, Any]:
+    return {"name": suite["name"], "stem": Path(suite["path"]).stem,
+            "paper": (suite.get("report") or {}).get("paper"), "board": board,
+            "order": (suite.get("report") or {}).get("order", 1000)}
+
+
+def committed_board(out: Path, stem: str) -> pd.DataFrame | None:
+    """A suite's table as committed in ``OUT/STEM.csv`` (for the index of a partial build), or None."""
+    path = out / f"{stem}.csv"
+    if not path.is_file():
+        return None
+    board = pd.read_csv(path)
+    if "oracle" in board:
+        board["oracle"] = board["oracle"].fillna(False).astype(bool)
+    return board
 
 
 def scans_of(suite: dict[str, Any], board: pd.DataFrame, run_dir: Path) -> SuiteScans:

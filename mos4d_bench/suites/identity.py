@@ -4,7 +4,8 @@ A finished cell is reused only while both are unchanged; one whose config is the
 whose code or weights changed is *stale*: re-run on resume, shown as ``stale`` (with the
 commit it ran at) when gathered without running. The fingerprint hashes the method's
 sources, the reader's and the harness's (:mod:`mos4d_bench.fingerprint`: imports followed
-transitively, docstrings and comments ignored) and the weights files in its parameters.
+transitively, docstrings and comments ignored), the weights files in its parameters and the
+content of the folders they name (an imported prediction folder).
 """
 
 from __future__ import annotations
@@ -38,6 +39,29 @@ def _files(value: Any) -> list[str]:
     return []
 
 
+def _folders(value: Any) -> list[str]:
+    if isinstance(value, dict):
+        return [f for v in value.values() for f in _folders(v)]
+    if isinstance(value, list):
+        return [f for v in value for f in _folders(v)]
+    if isinstance(value, str) and len(value) < 4096 and Path(value).is_dir():
+        return [value]
+    return []
+
+
+def folder_sha256(folder: str | Path) -> str:
+    """sha256 over every file under ``folder`` (relative path and content), in sorted order.
+
+    An imported prediction folder (``predictions:dir=``) is a cell's input like weights are: a
+    file rewritten in it must make the cell stale, whatever the folder is called.
+    """
+    folder = Path(folder)
+    digest = hashlib.sha256()
+    for path in sorted(p for p in folder.rglob("*") if p.is_file()):
+        digest.update(path.relative_to(folder).as_posix().encode() + b"\0" + file_sha256(path).encode() + b"\n")
+    return digest.hexdigest()
+
+
 def cell_fingerprint(method: str, format: str, params: dict[str, Any]) -> dict[str, Any]:
     """``{"sha256", "code", "weights"}`` of a method with ``params`` on a dataset format (``weights``: the
     sha256 prefixes of the files its parameters name)."""
@@ -45,8 +69,12 @@ def cell_fingerprint(method: str, format: str, params: dict[str, Any]) -> dict[s
     code = code_fingerprint(roots)["sha256"]
     # By content only: the same weights shipped with the package or left in a run folder are the same weights.
     weights = sorted({file_sha256(f)[:16] for f in _files(params)})
-    digest = hashlib.sha256(json.dumps({"code": code, "weights": weights}, sort_keys=True).encode()).hexdigest()
-    return {"sha256": digest[:16], "code": code[:16], "weights": weights}
+    identity: dict[str, Any] = {"code": code, "weights": weights}
+    folders = sorted({folder_sha256(f)[:16] for f in _folders(params)})
+    if folders:  # only cells reading a folder (imported predictions) carry the key: other digests stay as they were
+        identity["folders"] = folders
+    digest = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()
+    return {"sha256": digest[:16], "code": code[:16], "weights": weights, **({"folders": folders} if folders else {})}
 
 
 def _key(cell: dict[str, Any], ignore: tuple[str, ...]) -> str:

@@ -112,3 +112,18 @@ def test_score_keeps_its_messages(toy):
     res = CliRunner().invoke(app, ["score", "--data", str(root), "--predictions", str(tmp / "score-short"),
                                    "--sequences", "00"])
     assert res.exit_code == 2 and "holds" in res.output and "labels" in res.output
+
+
+def test_run_command_says_latency_not_measured_and_list_says_parameters_are_needed(toy):
+    tmp, root, _, _, _ = toy
+    res = CliRunner().invoke(app, ["run", "--data", str(root), "--sequence", "00", "--out", str(tmp / "cli-run"),
+                                   "--method", f"predictions:dir={tmp / 'orig' / 'predictions'}"],
+                             env={"COLUMNS": "200"})
+    assert res.exit_code == 0, res.output
+    rows = {line.split()[1]: line for line in res.output.splitlines() if line.strip().startswith("│ latency")
+            or line.strip().startswith("│ hz")}
+    assert set(rows) >= {"latency_ms_p50", "latency_ms_p99", "hz"}
+    assert all("not measured" in line and "None" not in line for line in rows.values()), rows
+    listing = CliRunner().invoke(app, ["list"], env={"COLUMNS": "200"})
+    line = next(ln for ln in listing.output.splitlines() if "│ predictions " in ln)
+    assert "needs parameters" in line and "ValueError" not in line

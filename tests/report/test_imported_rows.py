@@ -56,3 +56,13 @@ def test_suite_and_leaderboard_mark_imported_rows(tmp_path):
     assert "not measured" not in next(line for line in md.splitlines() if "| random " in line)
     own = (runs / "toy-imported" / "leaderboard.md").read_text()  # the suite's own table
     assert "predictions (imported)" in own and "(imported): labels computed outside" in own
+    # The folder is the row's input: a rewritten prediction file makes the row stale, and --check says so.
+    assert CliRunner().invoke(app, ["leaderboard", "--suites", str(suite), "--out", str(out), "--check"]).exit_code == 0
+    label = sorted((pred / "sequences" / "00" / "predictions").glob("*.label"))[0]
+    label.write_bytes(bytes(len(label.read_bytes())))  # every point static now
+    stale = CliRunner().invoke(app, ["leaderboard", "--suites", str(suite), "--out", str(out), "--check"])
+    assert stale.exit_code == 1 and "external" in stale.output, stale.output
+    gathered = CliRunner().invoke(app, ["leaderboard", "--suites", str(suite), "--out", str(tmp_path / "lb2"),
+                                        "--runs", str(runs), "--gather-only"])
+    assert gathered.exit_code == 0, gathered.output
+    assert pd.read_csv(tmp_path / "lb2" / "toy-imported.csv").set_index("cell").loc["external", "status"] == "stale"

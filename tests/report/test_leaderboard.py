@@ -153,3 +153,40 @@ def test_submission_zip_is_laid_out_for_the_server(tmp_path):
             "description.txt"} <= set(names)
     assert check_submission_zip(path, root, ["11", "13"]) == ["folder 'sequences/13/' missing",
                                                               "folder 'sequences/13/predictions/' missing"]
+
+EXTRA = """
+name = "extra"
+version = 1
+[dataset]
+root = "{root}"
+sequences = ["00"]
+[report]
+leaderboard = {on}
+order = 5
+[[methods]]
+name = "static"
+"""
+
+
+def test_a_partial_build_keeps_the_other_tables_in_the_index_and_the_claims_it_cannot_rejudge(tmp_path):
+    claims, _ = claims_of(tmp_path, "oracle", "{}")  # a default leaderboard with one claim suite, run
+    folder, out = tmp_path / "suites-oracle-test", tmp_path / "lb-oracle-test"
+    (folder / "extra-v1.toml").write_text(EXTRA.format(root=tmp_path / "data", on="false"))
+    readme = tmp_path / "README.md"
+    readme.write_text("# Project\n\nEvery suite (from [lb](lb-oracle-test/README.md)):\n\n"
+                      "| suite | stale |\n|---|---|\n| x | y |\n\nAfter the table.\n")
+    # Only the new suite runs, in a fresh runs folder: the claim suite's runs are not there.
+    res = CliRunner().invoke(app, ["leaderboard", "--suites-dir", str(folder), "--suites", "extra-v1", "--out",
+                                   str(out), "--runs", str(tmp_path / "fresh-runs"), "--readme", str(readme)])
+    assert res.exit_code == 0, res.output
+    assert "claims.md kept" in res.output and (out / "claims.md").read_text() == claims
+    index = (out / "README.md").read_text()
+    assert "| claim |" in index and "| extra |" in index  # the committed claim table stays listed, from its csv
+    assert index.index("| extra |") < index.index("| claim |")  # ordered by [report] order
+    copied = readme.read_text()
+    assert copied.startswith("# Project\n\nEvery suite") and copied.endswith("\n\nAfter the table.\n")
+    assert "[extra-v1.md](lb-oracle-test/extra-v1.md)" in copied and "| x | y |" not in copied
+    # Without a kept claim suite, claims are judged again (here: nothing serves them, so 'not run').
+    lone = CliRunner().invoke(app, ["leaderboard", "--suites-dir", str(folder), "--suites", "extra-v1", "--out",
+                                    str(tmp_path / "lb-new"), "--runs", str(tmp_path / "fresh-runs")])
+    assert lone.exit_code == 0 and "**not run**" in (tmp_path / "lb-new" / "claims.md").read_text()
