@@ -4,8 +4,9 @@
 each suite into ``RUNS/NAME`` (resumable: finished cells are not run again) and writes to
 ``OUT``: ``NAME.csv`` (every cell, parameters as ``param.KEY`` columns), ``NAME.md`` (the
 report's columns, with the suite, dataset, models and provenance: git commit, versions, date),
-``NAME.png`` (bar chart), ``NAME-sweep.png`` for a suite with a sweep, ``claims.md`` (the
-paper's claims checked against the tables) and ``README.md`` (the index).
+``NAME.scans.csv.gz`` (every cell's per-scan counts, for intervals and claims), ``NAME.png``
+(bar chart), ``NAME-sweep.png`` for a suite with a sweep, ``claims.md`` (the paper's claims
+checked against the tables) and ``README.md`` (the index).
 
 A suite's ``[report]`` section says how it is shown::
 
@@ -38,8 +39,10 @@ from mos4d_bench.report.suite_report import LeaderboardError, check_report, writ
 from mos4d_bench.scoring.bootstrap import Bootstrap
 from mos4d_bench.suites import expand_cells, find_suite, load_suite, run_suite, suites_dir
 from mos4d_bench.suites.board import with_params
-from mos4d_bench.suites.intervals import SuiteScans, suite_scans
+from mos4d_bench.suites.intervals import SuiteScans, read_scans, suite_scans
 from mos4d_bench.suites.run import gather_suite
+
+SCANS_SUFFIX = ".scans.csv.gz"  # a suite's per-scan counts, committed beside its table
 
 __all__ = ["LeaderboardError", "build", "gather", "leaderboard_suites", "write_index"]
 
@@ -101,9 +104,9 @@ def build(suites: list[str] | None = None, out: str | Path = "leaderboard", runs
 
     ``suites`` are names or files; by default every suite in ``suites_folder`` (the repository's
     ``suites/``) that declares ``[report] leaderboard = true``. With a subset, the other default
-    suites keep their committed tables in ``OUT``: the index lists them from their ``NAME.csv``,
-    and ``claims.md`` is re-judged only when every suite a claim rests on was gathered in this
-    build (the per-scan counts behind its paired intervals live in the runs, not in ``OUT``), else kept.
+    suites keep their committed tables in ``OUT``: the index lists them from their ``NAME.csv``, and
+    ``claims.md`` is judged again from their committed per-scan counts (``NAME.scans.csv.gz``, written
+    by every build beside each table); a claim suite without them leaves ``claims.md`` as it was.
     ``readme``: a Markdown file whose tables copied from ``OUT`` are refreshed (:mod:`.readme`).
     """
     out, runs = Path(out), Path(runs)
@@ -131,15 +134,25 @@ def build(suites: list[str] | None = None, out: str | Path = "leaderboard", runs
         stem = Path(suite["path"]).stem
         scans[stem] = scans_of(suite, board, runs / stem)
         written += write_suite_report(suite, board, out, runs / stem, other, data, scans[stem])
+        written.append(scans[stem].write(out / f"{stem}{SCANS_SUFFIX}"))
         entries.append(_entry(suite, board))
     kept = [load_suite(path) for path in defaults if Path(path).stem not in boards]
-    entries += [_entry(suite, committed) for suite in kept
-                if (committed := committed_board(out, Path(suite["path"]).stem)) is not None]
+    for suite in kept:  # default suites not gathered now: their committed tables (and per-scan counts)
+        stem = Path(suite["path"]).stem
+        committed = committed_board(out, stem)
+        if committed is None:
+            continue
+        entries.append(_entry(suite, committed))
+        if (out / f"{stem}{SCANS_SUFFIX}").is_file():
+            boards[stem], shown[stem] = committed, suite
+            scans[stem] = read_scans(suite, out / f"{stem}{SCANS_SUFFIX}")
     entries.sort(key=lambda e: (e["order"], e["stem"]))  # as the default leaderboard orders suites
-    unjudged = [Path(s["path"]).stem for s in kept if (s.get("report") or {}).get("claims")]
+    unjudged = [Path(s["path"]).stem for s in kept
+                if (s.get("report") or {}).get("claims") and Path(s["path"]).stem not in scans]
     if unjudged and (out / "claims.md").is_file():
         if on_note:
-            on_note(f"{out / 'claims.md'} kept: its claims rest on {', '.join(unjudged)}, not gathered in this build")
+            on_note(f"{out / 'claims.md'} kept: its claims rest on {', '.join(unjudged)}, whose per-scan counts "
+                    f"are neither in {runs} nor committed ({SCANS_SUFFIX})")
     else:
         evidence = Evidence({k: with_params(v) for k, v in boards.items()}, shown, scans)
         written.append(write_claims(evidence, out,

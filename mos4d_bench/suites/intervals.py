@@ -53,18 +53,9 @@ class SuiteScans:
     _index: pd.MultiIndex | None = None
 
     def add(self, cell_id: str, cell_dir: str | Path) -> bool:
+        """Add a cell's counts from its run folder; False when incomplete or not on the suite's scans."""
         found = scan_counts(cell_dir, self.sequences)
-        if found is None:
-            return False
-        index = pd.MultiIndex.from_frame(found[["sequence", "scan_index"]])
-        if self._index is None:
-            self._index = index
-            lengths = [int((found["sequence"] == s).sum()) for s in self.sequences]
-            self._weights = resample_weights(lengths, self.boot.block, self.boot.resamples, self.boot.seed)
-        elif not index.equals(self._index):
-            return False  # not scored on the same scans: no interval shared with the others
-        self.counts[cell_id] = found
-        return True
+        return found is not None and self.add_counts(cell_id, found)
 
     def arrays(self, cell_id: str, mode: str = "final") -> tuple[np.ndarray, np.ndarray]:
         frame = self.counts[cell_id]
@@ -80,6 +71,42 @@ class SuiteScans:
     @property
     def n_scans(self) -> int:
         return 0 if self._index is None else len(self._index)
+
+    def add_counts(self, cell_id: str, found: pd.DataFrame) -> bool:
+        """Like :meth:`add`, from a cell's counts already read (a committed ``NAME.scans.csv.gz``)."""
+        found = found[list(COUNT_COLUMNS)].reset_index(drop=True)
+        index = pd.MultiIndex.from_frame(found[["sequence", "scan_index"]])
+        if self._index is None:
+            self._index = index
+            lengths = [int((found["sequence"] == s).sum()) for s in self.sequences]
+            self._weights = resample_weights(lengths, self.boot.block, self.boot.resamples, self.boot.seed)
+        elif not index.equals(self._index):
+            return False
+        self.counts[cell_id] = found
+        return True
+
+    def write(self, path: str | Path) -> Path:
+        """Every cell's per-scan counts in one gzipped CSV (byte-stable: no time stamp in the gzip header).
+
+        Committed beside a suite's table, they let a clone judge the claims' paired intervals
+        again without the runs (:func:`read_scans`).
+        """
+        frames = [frame.assign(cell=cell)[["cell", *COUNT_COLUMNS]] for cell, frame in self.counts.items()]
+        table = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=["cell", *COUNT_COLUMNS])
+        table.to_csv(path, index=False, compression={"method": "gzip", "mtime": 0})
+        return Path(path)
+
+
+COUNT_COLUMNS = ("sequence", "scan_index", "tp_final", "union_final", "tp_online", "union_online")
+
+
+def read_scans(suite: dict[str, Any], path: str | Path) -> SuiteScans:
+    """The :class:`SuiteScans` a committed ``NAME.scans.csv.gz`` holds (same resamples as when it was written)."""
+    scans = SuiteScans(list(suite["dataset"]["sequences"]), bootstrap_of(suite))
+    table = pd.read_csv(path, dtype={"sequence": str, "cell": str})
+    for cell, frame in table.groupby("cell", sort=False):
+        scans.add_counts(str(cell), frame)
+    return scans
 
 
 def suite_scans(suite: dict[str, Any], cells: list[dict[str, Any]], ok: set[str]) -> SuiteScans:

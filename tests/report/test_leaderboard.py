@@ -175,11 +175,20 @@ def test_a_partial_build_keeps_the_other_tables_in_the_index_and_the_claims_it_c
     readme = tmp_path / "README.md"
     readme.write_text("# Project\n\nEvery suite (from [lb](lb-oracle-test/README.md)):\n\n"
                       "| suite | stale |\n|---|---|\n| x | y |\n\nAfter the table.\n")
-    # Only the new suite runs, in a fresh runs folder: the claim suite's runs are not there.
+    # Only the new suite runs, in a fresh runs folder: the claim suite's runs are not there, its
+    # committed per-scan counts are: the claims are judged again from them, to the same text.
+    (out / "claims.md").write_text("outdated")
     res = CliRunner().invoke(app, ["leaderboard", "--suites-dir", str(folder), "--suites", "extra-v1", "--out",
                                    str(out), "--runs", str(tmp_path / "fresh-runs"), "--readme", str(readme)])
     assert res.exit_code == 0, res.output
-    assert "claims.md kept" in res.output and (out / "claims.md").read_text() == claims
+    assert (out / "claims.md").read_text() == claims and "**holds**" in claims
+    # Without them, claims.md is kept as it was (not judged on a part of its evidence).
+    (out / "claim-v1.scans.csv.gz").unlink()
+    (out / "claims.md").write_text("kept")
+    res = CliRunner().invoke(app, ["leaderboard", "--suites-dir", str(folder), "--suites", "extra-v1", "--out",
+                                   str(out), "--runs", str(tmp_path / "fresh-runs"), "--readme", str(readme)])
+    assert res.exit_code == 0, res.output
+    assert "claims.md kept" in " ".join(res.output.split()) and (out / "claims.md").read_text() == "kept"
     index = (out / "README.md").read_text()
     assert "| claim |" in index and "| extra |" in index  # the committed claim table stays listed, from its csv
     assert index.index("| extra |") < index.index("| claim |")  # ordered by [report] order
