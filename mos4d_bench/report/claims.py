@@ -201,14 +201,33 @@ def check_claims(ev: Evidence) -> list[dict[str, Any]]:
     return [{"claim": text, **check(ev)} for text, check in CLAIMS.values()]
 
 
-def write_claims(ev: Evidence, out: str | Path, method_note: str = "") -> Path:
+def committed_lines(path: Path) -> dict[str, str]:
+    """The table lines of an existing ``claims.md``, by the claim's text."""
+    if not path.is_file():
+        return {}
+    lines = {}
+    for line in path.read_text().splitlines():
+        for text, _ in CLAIMS.values():
+            if line.startswith(f"| {text} |"):
+                lines[text] = line
+    return lines
+
+
+def write_claims(ev: Evidence, out: str | Path, method_note: str = "", keep: set[str] = frozenset()) -> Path:
+    """``OUT/claims.md``; the claims named in ``keep`` (keys of :data:`CLAIMS`) keep their committed line
+    (their evidence is not at hand), the others are judged on ``ev``."""
     out = Path(out)
+    committed = committed_lines(out / "claims.md")
     lines = ["# The paper's claims on the synthetic benchmark", "",
              "Judged by `mos4d-bench leaderboard` on the test suites next to this file (final IoU_MOS). A claim holds",
              "only when the paired interval of every difference it rests on lies above zero; inconclusive otherwise.",
              *([method_note] if method_note else []), "",
              "| claim | verdict | numbers | table |", "|---|---|---|---|"]
-    for c in check_claims(ev):
+    for key, (text, check) in CLAIMS.items():
+        if key in keep and text in committed:
+            lines.append(committed[text])
+            continue
+        c = {"claim": text, **check(ev)}
         table = f"[{c['source']}]({c['source']}.md)" if c["source"] in ev.boards else "-"
         lines.append(f"| {c['claim']} | **{c['verdict']}** | {c['numbers'].replace('|', '/')} | {table} |")
     path = out / "claims.md"

@@ -147,16 +147,16 @@ def build(suites: list[str] | None = None, out: str | Path = "leaderboard", runs
             boards[stem], shown[stem] = committed, suite
             scans[stem] = read_scans(suite, out / f"{stem}{SCANS_SUFFIX}")
     entries.sort(key=lambda e: (e["order"], e["stem"]))  # as the default leaderboard orders suites
-    unjudged = [Path(s["path"]).stem for s in kept
-                if (s.get("report") or {}).get("claims") and Path(s["path"]).stem not in scans]
-    if unjudged and (out / "claims.md").is_file():
+    # A claim resting on a kept suite without per-scan counts cannot be judged again: its line stays.
+    unjudged = {claim: stem for suite in kept if (stem := Path(suite["path"]).stem) not in scans
+                for claim in (suite.get("report") or {}).get("claims") or []}
+    for claim, stem in sorted(unjudged.items()):
         if on_note:
-            on_note(f"{out / 'claims.md'} kept: its claims rest on {', '.join(unjudged)}, whose per-scan counts "
-                    f"are neither in {runs} nor committed ({SCANS_SUFFIX})")
-    else:
-        evidence = Evidence({k: with_params(v) for k, v in boards.items()}, shown, scans)
-        written.append(write_claims(evidence, out,
-                                    f"Intervals: {Bootstrap().describe()} (unless a suite says otherwise)."))
+            on_note(f"{out / 'claims.md'}: claim {claim!r} kept as committed: it rests on {stem}, whose per-scan "
+                    f"counts are neither in {runs} nor committed ({stem}{SCANS_SUFFIX})")
+    evidence = Evidence({k: with_params(v) for k, v in boards.items()}, shown, scans)
+    written.append(write_claims(evidence, out, f"Intervals: {Bootstrap().describe()} (unless a suite says otherwise).",
+                                keep=set(unjudged)))
     written.append(write_index(entries, out))
     if readme is not None:
         from mos4d_bench.report.readme import sync_copies

@@ -182,13 +182,15 @@ def test_a_partial_build_keeps_the_other_tables_in_the_index_and_the_claims_it_c
                                    str(out), "--runs", str(tmp_path / "fresh-runs"), "--readme", str(readme)])
     assert res.exit_code == 0, res.output
     assert (out / "claims.md").read_text() == claims and "**holds**" in claims
-    # Without them, claims.md is kept as it was (not judged on a part of its evidence).
+    # Without them, that claim keeps its committed line (not judged on a part of its evidence); the others are judged.
     (out / "claim-v1.scans.csv.gz").unlink()
-    (out / "claims.md").write_text("kept")
+    line = next(ln for ln in claims.splitlines() if ln.startswith("| (i) "))
+    (out / "claims.md").write_text(claims.replace(line, line.replace("**holds**", "**kept**")))
     res = CliRunner().invoke(app, ["leaderboard", "--suites-dir", str(folder), "--suites", "extra-v1", "--out",
                                    str(out), "--runs", str(tmp_path / "fresh-runs"), "--readme", str(readme)])
     assert res.exit_code == 0, res.output
-    assert "claims.md kept" in " ".join(res.output.split()) and (out / "claims.md").read_text() == "kept"
+    assert "kept as committed" in " ".join(res.output.split())
+    assert (out / "claims.md").read_text() == claims.replace(line, line.replace("**holds**", "**kept**"))
     index = (out / "README.md").read_text()
     assert "| claim |" in index and "| extra |" in index  # the committed claim table stays listed, from its csv
     assert index.index("| extra |") < index.index("| claim |")  # ordered by [report] order
