@@ -17,7 +17,7 @@ import pandas as pd
 LEADERBOARD_COLUMNS = [
     "rank", "cell", "method", "params", "oracle", "imported", "iou_final", "iou_final_lo", "iou_final_hi", "iou_online",
     "iou_online_lo", "iou_online_hi", "precision", "recall", "f1",
-    "latency_ms_p50", "latency_ms_p99", "hz", "peak_rss_mb", "n_scans", "pose_source", "status", "error",
+    "latency_ms_p50", "latency_ms_p99", "hz", "cpu_ms_mean", "peak_rss_mb", "n_scans", "pose_source", "status", "error",
 ]
 
 

@@ -131,6 +131,21 @@ def record_failure(cell: dict[str, Any], exc: BaseException | str, tb: str) -> P
     return path
 
 
+def sequences_cpu_mean(cell_dir: Path) -> float | None:
+    """A multi-sequence cell's CPU time per step, exactly: its sequences' means weighted by their steps.
+
+    (The cell's summary has no CPU figures when it spans sequences: a median cannot be merged
+    from medians, a mean can.)
+    """
+    total = steps = 0.0
+    for path in sorted(cell_dir.glob("seq_*/summary.json")):
+        s = read_json(path)
+        if s.get("cpu_ms_mean") is None or not s.get("n_scans"):
+            return None
+        total, steps = total + s["cpu_ms_mean"] * s["n_scans"], steps + s["n_scans"]
+    return total / steps if steps else None
+
+
 def cell_row(cell: dict[str, Any]) -> dict[str, Any]:
     """The cell's leaderboard row, from its summary or its error record."""
     base = {"cell": cell["id"], "method": cell["method"], "params": json.dumps(cell["params"], sort_keys=True),
@@ -139,11 +154,14 @@ def cell_row(cell: dict[str, Any]) -> dict[str, Any]:
     state, s = cell_state(cell)
     if s is not None:  # ok, or stale: the numbers of older code, shown as such with the commit they ran at
         keys = ("iou_final", "iou_online", "precision", "recall", "f1", "latency_ms_p50", "latency_ms_p99", "hz",
-                "cpu_ms_p50", "peak_rss_mb", "n_scans")
+                "cpu_ms_p50", "cpu_ms_mean", "peak_rss_mb", "n_scans")
         commit = (s.get("provenance") or {}).get("git_commit", "unknown")
         error = None if state == "ok" else f"stale: code or weights changed since it ran (commit {commit[:10]})"
         imported = {"imported": bool(s["method"].get("imported", False)), "timed": bool(s["method"].get("timed", True))}
-        return {**base, "oracle": s["method"]["oracle"], **imported, **{k: s.get(k) for k in keys},
+        figures = {k: s.get(k) for k in keys}
+        if figures["cpu_ms_mean"] is None:
+            figures["cpu_ms_mean"] = sequences_cpu_mean(cell_dir)
+        return {**base, "oracle": s["method"]["oracle"], **imported, **figures,
                 **pose_columns(s.get("datasets") or [s.get("dataset")]), "status": state,
                 "error": error, "commit": commit[:10], "ran_fingerprint": ((s.get("cell") or {}).get("fingerprint")
                                                                           or {}).get("sha256")}

@@ -107,6 +107,10 @@ def test_failed_cells_are_isolated_and_resume_skips_finished_cells(suite_file, t
     summary = json.loads((out / "random_p=0.1" / "summary.json").read_text())
     per_seq = [json.loads((out / "random_p=0.1" / f"seq_{s}" / "summary.json").read_text()) for s in ("00", "01")]
     assert summary["tp"] == sum(s["tp"] for s in per_seq) and summary["n_scans"] == 8
+    # CPU time per step over both sequences: the steps-weighted mean of theirs (a median does not merge).
+    row = board.set_index("cell").loc["random_p=0.1"]
+    want = sum(s["cpu_ms_mean"] * s["n_scans"] for s in per_seq) / 8
+    assert row["cpu_ms_mean"] == pytest.approx(want, rel=1e-12) and row["cpu_ms_mean"] > 0
     assert summary["evaluation"]["min_range"] == 1.0
 
     # Resume: only the failed cells run again; finished ones are not touched.
