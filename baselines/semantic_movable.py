@@ -11,7 +11,9 @@ Unlike the ``movable`` oracle, the classes are predicted, not read from the grou
   frame number and checked like ``score`` checks MOS predictions (missing file, wrong length,
   an id SemanticKITTI does not define: one line naming the file). Imported: latency not measured.
 - ``semantic-movable:weights=FILE`` runs a SalsaNext semantic model
-  (:mod:`mos4d_bench.baselines.semantic_salsanext`), when that module is present.
+  (:mod:`mos4d_bench.baselines.semantic_salsanext`), when that module is present;
+  ``mos4d-bench train semantic-movable`` trains one (:mod:`mos4d_bench.baselines.semantic_train`), and
+  shipped model folders live in :data:`WEIGHTS_DIR` (``baselines/weights/``).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from mos4d_bench.realism.classes import LABEL_NAMES
 from mos4d_bench.types import StepOutput
 
 DEFAULT_IDS = tuple(sorted({*MOVABLE_CLASSES.values(), *MOVING_IDS}))
+WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"  # shipped model folders (a models file's `shipped`)
 
 
 def semantic_ids_table() -> np.ndarray:
@@ -60,6 +63,7 @@ class SemanticMovableMethod(Method):
     """
 
     name = "semantic-movable"
+    trainer = "mos4d_bench.baselines.semantic_train:train"
 
     def __init__(self, dir: str | None = None, weights: str | None = None, ids: str | int | None = None,
                  **options: Any) -> None:

@@ -15,7 +15,8 @@ table (``mos4d-bench suite FILE --train-missing``)::
     epochs = 100                     # --epochs (optional: the trainer's default)
     params = { n_scans = 5 }         # --param k=v, one per key
     shipped = "mos4d_urban.pt"       # optional: weights that ship with the method (a file name in the
-                                     # method module's WEIGHTS_DIR, or a path), used when OUT has none
+                                     # method module's WEIGHTS_DIR, or a path), used when OUT has none;
+                                     # a model folder (semantic-movable's "salsanext_semantic_urban") too
 
     [[methods]]
     name = "mos4d"
@@ -78,7 +79,23 @@ class ModelStatus:
     def record(self) -> dict[str, Any]:
         """What a cell records about the model (the sha256 makes resume notice new weights)."""
         return {"weights": str(self.weights), "source": self.source, "command": self.command,
-                "sha256": file_sha256(self.weights) if self.weights.is_file() else None}
+                "sha256": weights_sha256(self.weights)}
+
+
+def weights_sha256(path: Path) -> str | None:
+    """sha256 of a weights file, or of every file of a model folder (a SalsaNext folder); None when absent."""
+    if path.is_file():
+        return file_sha256(path)
+    if path.is_dir():
+        from mos4d_bench.suites.identity import folder_sha256
+
+        return folder_sha256(path)
+    return None
+
+
+def present(path: Path) -> bool:
+    """A weights file, or a model folder holding files."""
+    return path.is_file() or (path.is_dir() and any(p.is_file() for p in path.iterdir()))
 
 
 def check_train(suite: dict[str, Any], where: str) -> None:
@@ -173,7 +190,7 @@ def model_status(suite: dict[str, Any], name: str) -> ModelStatus:
     cmd = command(section)
     if best.is_file() and _finished(out):
         return ModelStatus(name, best, "trained", cmd)
-    if shipped is not None and shipped.is_file():
+    if shipped is not None and present(shipped):
         return ModelStatus(name, shipped, "shipped", cmd)
     if best.is_file():
         return ModelStatus(name, best, "partial", cmd)
@@ -205,7 +222,7 @@ def missing_models(cell: dict[str, Any]) -> list[str]:
     """Messages for the models a cell uses whose weights are (still) absent."""
     return [f"model {name!r}: weights {m['weights']} not found; train them with `{m['command']}` "
             "(or run the suite with --train-missing)"
-            for name, m in (cell.get("models") or {}).items() if not Path(m["weights"]).is_file()]
+            for name, m in (cell.get("models") or {}).items() if not present(Path(m["weights"]))]
 
 
 def train_missing(suite: dict[str, Any], names: list[str] | None = None, include_partial: bool = True,

@@ -7,6 +7,15 @@ into their float32 networks). The shipped file is then what a suite's ``shipped`
 what tables are computed with, so a fresh clone scores the same cells. The card (``DEST.md`` /
 ``.json``) is the run's own card plus a ``shipped`` record (source file, both sha256, dtype), and
 the run's curves are copied as ``DEST_curves.csv`` / ``.png``.
+
+A semantic model's run (``mos4d-bench train semantic-movable``: ``best.pt`` beside ``arch_cfg.yaml``
+and ``data_cfg.yaml``) ships as a SalsaNext model folder, the layout ``semantic-movable:weights=DEST``
+reads::
+
+    python -m mos4d_bench.training.ship runs/train/semantic-urban baselines/weights/salsanext_semantic_urban --half
+
+``DEST/SalsaNext_valid_best`` (the weights), ``DEST/arch_cfg.yaml``, ``DEST/data_cfg.yaml``, the card
+``DEST/model_card.md`` / ``.json`` and the curves ``DEST/curves.csv`` / ``.png``.
 """
 
 from __future__ import annotations
@@ -35,25 +44,48 @@ def _halved(value: Any) -> Any:
     return value
 
 
-def ship(run: str | Path, dest: str | Path, half: bool = False) -> dict[str, Any]:
-    """Write ``run/best.pt`` (float16 with ``half``) to ``dest`` with its card; returns the shipped record."""
+SEMANTIC_FILES = ("arch_cfg.yaml", "data_cfg.yaml")  # beside best.pt: a SalsaNext semantic model's run
+FOLDER_WEIGHTS = "SalsaNext_valid_best"  # the release's weights file name, which semantic_salsanext reads
+
+
+def is_model_folder_run(run: str | Path) -> bool:
+    """True for a run whose ``best.pt`` ships as a model folder (a semantic SalsaNext)."""
+    return all((Path(run) / name).is_file() for name in SEMANTIC_FILES)
+
+
+def _write_weights(source: Path, dest: Path, half: bool) -> None:
     import torch
 
-    run, dest = Path(run), Path(dest)
-    source = run / "best.pt"
-    if not source.is_file():
-        raise FileNotFoundError(f"{source}: no best.pt (has the run finished a validation?)")
     if half:
         atomic_save(_halved(torch.load(source, map_location="cpu", weights_only=True)), dest)
     else:  # the very bytes, so both sha256 agree
         dest.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(source, dest)
-    record = {"from": str(source), "source_sha256": file_sha256(source), "sha256": file_sha256(dest),
-              "dtype": "float16" if half else "as trained"}
+
+
+def _card(run: Path) -> tuple[dict[str, Any], str]:
     card_file = run / "best.json"
     card = json.loads(card_file.read_text()) if card_file.is_file() else {}
     md = run / "best.md"
     title = md.read_text().splitlines()[0].lstrip("# ").strip() if md.is_file() else f"weights of {run.name}"
+    return card, title
+
+
+def ship(run: str | Path, dest: str | Path, half: bool = False) -> dict[str, Any]:
+    """Write ``run/best.pt`` (float16 with ``half``) to ``dest`` with its card; returns the shipped record.
+
+    A semantic model's run goes to the folder ``dest`` (see the module docstring).
+    """
+    run, dest = Path(run), Path(dest)
+    source = run / "best.pt"
+    if not source.is_file():
+        raise FileNotFoundError(f"{source}: no best.pt (has the run finished a validation?)")
+    if is_model_folder_run(run):
+        return ship_folder(run, dest, half)
+    _write_weights(source, dest, half)
+    record = {"from": str(source), "source_sha256": file_sha256(source), "sha256": file_sha256(dest),
+              "dtype": "float16" if half else "as trained"}
+    card, title = _card(run)
     write_model_card(dest, {**card, "shipped": record}, title)
     for suffix in (".csv", ".png"):
         curves = run / f"curves{suffix}"
@@ -62,10 +94,33 @@ def ship(run: str | Path, dest: str | Path, half: bool = False) -> dict[str, Any
     return record
 
 
+def ship_folder(run: Path, dest: Path, half: bool = False) -> dict[str, Any]:
+    """A semantic run as a SalsaNext model folder: ``SalsaNext_valid_best``, the two YAML files, card, curves."""
+    if dest.exists() and not dest.is_dir():
+        raise ValueError(f"{dest}: a semantic model ships as a folder (SalsaNext_valid_best, arch_cfg.yaml, "
+                         "data_cfg.yaml), and this is a file")
+    source, weights = run / "best.pt", dest / FOLDER_WEIGHTS
+    dest.mkdir(parents=True, exist_ok=True)
+    _write_weights(source, weights, half)
+    for name in SEMANTIC_FILES:
+        shutil.copyfile(run / name, dest / name)
+    record = {"from": str(source), "source_sha256": file_sha256(source), "sha256": file_sha256(weights),
+              "dtype": "float16" if half else "as trained", "layout": "SalsaNext model folder",
+              "files": {name: file_sha256(dest / name) for name in (FOLDER_WEIGHTS, *SEMANTIC_FILES)}}
+    card, title = _card(run)
+    write_model_card(dest / "model_card", {**card, "shipped": record}, title)
+    for suffix in (".csv", ".png"):
+        curves = run / f"curves{suffix}"
+        if curves.is_file():
+            shutil.copyfile(curves, dest / f"curves{suffix}")
+    return record
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("run", type=Path, help="the training run's output folder (holds best.pt)")
-    parser.add_argument("dest", type=Path, help="the weights file to write (e.g. methods/mos4d/weights/NAME.pt)")
+    parser.add_argument("dest", type=Path, help="the weights file to write (e.g. methods/mos4d/weights/NAME.pt); "
+                        "for a semantic model's run, the model folder (e.g. baselines/weights/NAME)")
     parser.add_argument("--half", action="store_true", help="store floating-point tensors as float16")
     args = parser.parse_args(argv)
     try:
