@@ -31,7 +31,7 @@ def parse_params(items: list[str]) -> dict:
 @app.command()
 @user_errors
 def train(
-    method: str = typer.Argument(..., help="Method to train (one with a trainer: mos4d, lmnet, ...)."),
+    method: str = typer.Argument(..., help="Method to train (one with a trainer: mos4d, lmnet, semantic-movable)."),
     data: Path = typer.Option(..., "--data", help="Dataset root (the folder holding sequences/)."),
     train_ids: str = typer.Option("00,01,02,03", "--train", help="Training sequences, comma-separated."),
     val_ids: str = typer.Option("08", "--val", help="Validation sequences, comma-separated."),
@@ -48,5 +48,7 @@ def train(
                          seed=seed, resume=resume, epochs=epochs, format=format, params=parse_params(param),
                          poses=poses)
     card = trainer(method)(config)
-    keys = ("finished", "val_iou_points_knn", "val_iou_pixels", "training_time_s")
+    # The headline figures of every trainer's card (mos4d, lmnet, semantic-movable); the card has the rest.
+    keys = ("finished", "val_iou_online", "val_iou_points_knn", "val_iou_pixels", "val_miou_points_knn",
+            "val_miou_pixels", "val_moving_iou_points", "training_time_s")
     typer.echo(json.dumps({k: card.get(k) for k in keys if k in card} or card, default=str))

@@ -15,6 +15,7 @@ A suite's ``[report]`` section says how it is shown::
     paper = "Table I"                          # what it reproduces
     columns = ["rank", "cell", "iou_final"]    # the Markdown table's columns (the CSV has all)
     sweep = { x = "prior", y = "iou_final", series = ["n_scans", "dt"] }   # a line plot over a parameter
+    paired = { axis = "poses", reference = "file" }   # each cell minus the one with poses=file (paired interval)
     compare = { suite = "synthetic-benchmark-v2", label = "hdl64", columns = ["iou_final"] }
                                                # that suite's values of the same cells, and the change
     leaderboard = true                         # part of the default leaderboard (`mos4d-bench leaderboard`)

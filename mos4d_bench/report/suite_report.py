@@ -6,6 +6,7 @@ A suite's ``[report]`` section says how it is shown (see :mod:`mos4d_bench.repor
 from __future__ import annotations
 
 import hashlib
+import re
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -23,7 +24,7 @@ from mos4d_bench.suites.intervals import SuiteScans, bootstrap_of
 from mos4d_bench.viz.plots import grid_bar_chart, sweep_plot
 
 REPORT_KEYS = {"title", "paper", "columns", "sweep", "compare", "leaderboard", "order", "claims", "split", "bootstrap",
-               "published"}
+               "published", "paired"}
 DEFAULT_COLUMNS = ["rank", "cell", "iou_final", "iou_online", "precision", "recall", "latency_ms_p50", "hz", "status"]
 
 
@@ -155,6 +156,28 @@ def interval_lines(suite: dict[str, Any], board: pd.DataFrame, scans: SuiteScans
     return [f"- intervals: {boot.describe()}{n}; widest half-width of a non-oracle final IoU_MOS: {half.max():.4f}"]
 
 
+def paired_lines(board: pd.DataFrame, scans: SuiteScans | None, spec: dict[str, Any]) -> list[str]:
+    """``[report] paired = { axis = "poses", reference = "file" }``: every cell against the cell that differs
+    only in ``axis`` (set to ``reference``), as a paired difference of final IoU_MOS on the same scans."""
+    axis, reference = str(spec["axis"]), str(spec["reference"])
+    pattern = re.compile(rf"(^|_){re.escape(axis)}=[^_]+")
+    ok = set(board.loc[board["status"] == "ok", "cell"]) if "status" in board else set(board["cell"])
+    rows = []
+    for cell in board["cell"]:
+        ref = pattern.sub(lambda m: f"{m.group(1)}{axis}={reference}", cell)
+        if ref == cell or cell not in ok or ref not in ok:
+            continue
+        if scans is None or cell not in scans.counts or ref not in scans.counts:
+            rows.append(f"| {cell} | {ref} | no per-scan counts |")
+            continue
+        point, lo, hi = scans.difference(cell, ref)
+        rows.append(f"| {cell} | {ref} | {point:+.4f} [{lo:+.4f}, {hi:+.4f}] |")
+    if not rows:
+        return []
+    return ["", f"Paired differences to {axis} = {reference} (final IoU_MOS, same method and scans, 95 % interval):",
+            "", "| cell | against | difference |", "|---|---|---|", *rows, ""]
+
+
 def write_suite_report(suite: dict[str, Any], board: pd.DataFrame, out: Path, run_dir: Path,
                        compare_board: pd.DataFrame | None = None, data: str | Path | None = None,
                        scans: SuiteScans | None = None) -> list[Path]:
@@ -209,6 +232,8 @@ def write_suite_report(suite: dict[str, Any], board: pd.DataFrame, out: Path, ru
     if report["published"]:  # the paper's rows: after the ranked ones, unranked and marked
         shown = with_published_rows(shown, report["published"])
     lines.append(to_markdown(shown, [c for c in columns if c in shown]))
+    if report.get("paired"):
+        lines += paired_lines(board, scans, dict(report["paired"]))
     if report["published"]:
         lines += published_lines(board, report["published"]) + [""]
         written.append(out / f"{stem}-published.csv")
