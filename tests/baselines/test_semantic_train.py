@@ -236,7 +236,14 @@ def test_a_shipped_model_folder_is_what_the_models_file_finds(trained, tmp_path)
     assert WEIGHTS_DIR == LMNET_WEIGHTS_DIR  # baselines/weights/, beside lmnet_urban.pt
     assert (entry["method"], entry["data"], entry["format"], entry["train"], entry["val"], entry["seed"]) == \
         ("semantic-movable", "default", "synthetic", ["00", "01", "02", "03"], ["08"], 0)
-    assert entry["out"] == "runs/train/semantic-urban" and entry["params"]["budget_s"] == 1500
+    assert entry["out"] == "runs/train/semantic-urban"
+    # The entry is what made the shipped model: its card (written by the trainer) ran these params.
+    import json
+
+    card = json.loads((WEIGHTS_DIR / "salsanext_semantic_urban" / "model_card.json").read_text())
+    ran = card["sittings"][0]["params"]
+    assert all(ran[k] == v for k, v in entry["params"].items()), (entry["params"], ran)
+    assert card["epochs"] == entry["epochs"] and card["finished"]
     assert set(entry["params"]) <= set(semantic_train.DEFAULTS)
 
 
