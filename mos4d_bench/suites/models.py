@@ -220,9 +220,17 @@ def substitute(value: Any, suite: dict[str, Any], out: Path, used: dict[str, Mod
 
 def missing_models(cell: dict[str, Any]) -> list[str]:
     """Messages for the models a cell uses whose weights are (still) absent."""
-    return [f"model {name!r}: weights {m['weights']} not found; train them with `{m['command']}` "
+    return [f"model {name!r}: weights {_relative(m['weights'])} not found; train them with `{m['command']}` "
             "(or run the suite with --train-missing)"
             for name, m in (cell.get("models") or {}).items() if not present(Path(m["weights"]))]
+
+
+def _relative(path: str | Path) -> str:
+    """Relative to the working directory when inside it: the message goes into tables that travel."""
+    try:
+        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
 
 
 def train_missing(suite: dict[str, Any], names: list[str] | None = None, include_partial: bool = True,
