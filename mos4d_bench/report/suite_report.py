@@ -21,6 +21,7 @@ from mos4d_bench.sim.world import WORLD_VERSION
 from mos4d_bench.suites import suites_dir
 from mos4d_bench.suites.board import to_markdown, with_params
 from mos4d_bench.suites.intervals import SuiteScans, bootstrap_of
+from mos4d_bench.suites.models import shown_path
 from mos4d_bench.viz.plots import grid_bar_chart, sweep_plot
 
 REPORT_KEYS = {"title", "paper", "columns", "sweep", "compare", "leaderboard", "order", "claims", "split", "bootstrap",
@@ -78,14 +79,6 @@ def models_used(run_dir: Path) -> dict[str, dict[str, Any]]:
         for name, record in (cell.get("models") or {}).items():
             found.setdefault(name, record)
     return found
-
-
-def shown_path(path: str | Path) -> str:
-    """A path relative to the working directory when it lies inside it (tables travel between checkouts)."""
-    try:
-        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
-    except ValueError:
-        return str(path)
 
 
 def suite_ref(suite: dict[str, Any], short: bool = False) -> str:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -29,22 +30,13 @@ def _module(target: str | None) -> list[str]:
     return [target.partition(":")[0]] if target else []
 
 
-def _files(value: Any) -> list[str]:
+def _paths(value: Any, kind: Callable[[Path], bool]) -> list[str]:
+    """The strings in a cell's parameters (nested dicts and lists) that name a path of that kind."""
     if isinstance(value, dict):
-        return [f for v in value.values() for f in _files(v)]
+        return [f for v in value.values() for f in _paths(v, kind)]
     if isinstance(value, list):
-        return [f for v in value for f in _files(v)]
-    if isinstance(value, str) and len(value) < 4096 and Path(value).is_file():
-        return [value]
-    return []
-
-
-def _folders(value: Any) -> list[str]:
-    if isinstance(value, dict):
-        return [f for v in value.values() for f in _folders(v)]
-    if isinstance(value, list):
-        return [f for v in value for f in _folders(v)]
-    if isinstance(value, str) and len(value) < 4096 and Path(value).is_dir():
+        return [f for v in value for f in _paths(v, kind)]
+    if isinstance(value, str) and len(value) < 4096 and kind(Path(value)):
         return [value]
     return []
 
@@ -68,9 +60,9 @@ def cell_fingerprint(method: str, format: str, params: dict[str, Any]) -> dict[s
     roots = _module(available_methods().get(method)) + _module(available_datasets().get(format)) + [HARNESS]
     code = code_fingerprint(roots)["sha256"]
     # By content only: the same weights shipped with the package or left in a run folder are the same weights.
-    weights = sorted({file_sha256(f)[:16] for f in _files(params)})
+    weights = sorted({file_sha256(f)[:16] for f in _paths(params, Path.is_file)})
     identity: dict[str, Any] = {"code": code, "weights": weights}
-    folders = sorted({folder_sha256(f)[:16] for f in _folders(params)})
+    folders = sorted({folder_sha256(f)[:16] for f in _paths(params, Path.is_dir)})
     if folders:  # only cells reading a folder (imported predictions) carry the key: other digests stay as they were
         identity["folders"] = folders
     digest = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()

@@ -220,13 +220,13 @@ def substitute(value: Any, suite: dict[str, Any], out: Path, used: dict[str, Mod
 
 def missing_models(cell: dict[str, Any]) -> list[str]:
     """Messages for the models a cell uses whose weights are (still) absent."""
-    return [f"model {name!r}: weights {_relative(m['weights'])} not found; train them with `{m['command']}` "
+    return [f"model {name!r}: weights {shown_path(m['weights'])} not found; train them with `{m['command']}` "
             "(or run the suite with --train-missing)"
             for name, m in (cell.get("models") or {}).items() if not present(Path(m["weights"]))]
 
 
-def _relative(path: str | Path) -> str:
-    """Relative to the working directory when inside it: the message goes into tables that travel."""
+def shown_path(path: str | Path) -> str:
+    """A path relative to the working directory when it lies inside it (tables travel between checkouts)."""
     try:
         return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
     except ValueError:
