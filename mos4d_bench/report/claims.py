@@ -146,8 +146,13 @@ def claim_generalization(ev: Evidence) -> dict[str, Any]:
             "paired differences to methods without training on this domain " + "; ".join(texts))
     if not target.empty and target.iloc[0]["iou_final"] > 0:
         home = target.iloc[0]
-        text += (f"; trained here: {_iou_text(ev.scans.get(stem), home)} "
-                 f"(the transfer keeps {mine['iou_final'] / home['iou_final']:.0%})")
+        scans = ev.scans.get(stem)
+        text += (f"; trained here: {_iou_text(scans, home)} "
+                 f"(the transfer keeps {mine['iou_final'] / home['iou_final']:.0%}")
+        if scans is not None and home["cell"] in scans.counts and mine["cell"] in scans.counts:
+            # What training on the target domain buys, paired on the same scans.
+            text += f"; training here adds {_fmt(*scans.difference(home['cell'], mine['cell']))}"
+        text += ")"
     base_target = _role(ok, "baseline:target")
     for method in sorted(set(base_target.get("method", []))):
         away, home = rivals[rivals["method"] == method], base_target[base_target["method"] == method]

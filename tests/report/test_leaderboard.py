@@ -201,3 +201,80 @@ def test_a_partial_build_keeps_the_other_tables_in_the_index_and_the_claims_it_c
     lone = CliRunner().invoke(app, ["leaderboard", "--suites-dir", str(folder), "--suites", "extra-v1", "--out",
                                     str(tmp_path / "lb-new"), "--runs", str(tmp_path / "fresh-runs")])
     assert lone.exit_code == 0 and "**not run**" in (tmp_path / "lb-new" / "claims.md").read_text()
+
+
+TRANSFER_SUITE = """
+name = "transfer"
+version = 1
+[dataset]
+root = "{root}"
+sequences = ["00", "01"]
+[report]
+leaderboard = true
+split = "test"
+claims = ["generalization"]
+bootstrap = {{ block = 2, resamples = 300 }}
+[[methods]]
+name = "oracle"
+label = "mine_train=away"
+role = "proposed:transfer"
+[[methods]]
+name = "random"
+label = "mine_train=here"
+role = "proposed:target"
+params = {{ p = 0.5, seed = 3 }}
+[[methods]]
+name = "random"
+label = "rival_train=away"
+role = "baseline:transfer"
+params = {{ p = 0.1, seed = 1 }}
+[[methods]]
+name = "random"
+label = "rival_train=here"
+role = "baseline:target"
+params = {{ p = 0.3, seed = 1 }}
+"""
+
+
+def test_generalization_claim_compares_the_transfer_with_untrained_rivals_and_the_target_training(tmp_path):
+    root = tmp_path / "data"
+    write_toy_sequence(root, "00", n_scans=8, n_points=300)
+    write_toy_sequence(root, "01", n_scans=8, n_points=300, seed=2)
+    folder = tmp_path / "suites"
+    folder.mkdir()
+    (folder / "transfer-v1.toml").write_text(TRANSFER_SUITE.format(root=root))
+    out = tmp_path / "lb"
+    res = CliRunner().invoke(app, ["leaderboard", "--suites-dir", str(folder), "--out", str(out),
+                                   "--runs", str(tmp_path / "runs")])
+    assert res.exit_code == 0, res.output
+    line = next(ln for ln in (out / "claims.md").read_text().splitlines() if ln.startswith("| (ii) "))
+    # A perfect transfer beats the rival that was not trained here on every resample ...
+    assert "**holds**" in line and "trained on another domain: mine_train=away 1.0000" in line
+    assert "without training on this domain vs rival_train=away +" in line
+    # ... and the target-domain rows say what training here buys (paired) and what each method keeps.
+    assert "trained here: mine_train=here 0." in line and "training here adds -" in line
+    assert "random keeps " in line
+
+
+def test_a_rebuild_says_which_cells_reproduce_the_committed_table(tmp_path):
+    root = tmp_path / "data"
+    write_toy_sequence(root, "00", n_scans=3, n_points=200)
+    base = tmp_path / "toy-base.toml"
+    base.write_text(BASE.format(root=root))
+    out = tmp_path / "lb"
+
+    def build(runs):
+        res = CliRunner().invoke(app, ["leaderboard", "--suites", str(base), "--out", str(out), "--runs", str(runs)])
+        assert res.exit_code == 0, res.output
+        return " ".join(res.output.split())
+
+    assert "reproduce the committed table" not in build(tmp_path / "runs-a")  # nothing committed yet
+    # A clone re-running every cell from nothing gets the committed numbers.
+    assert "4 of 4 cells reproduce the committed table" in build(tmp_path / "runs-b")
+    # A committed number the code does not produce is named, with its change.
+    table = pd.read_csv(out / "toy-base.csv")
+    cell = table["cell"].iloc[0]
+    table.loc[0, "iou_final"] += 0.01
+    table.to_csv(out / "toy-base.csv", index=False)
+    said = build(tmp_path / "runs-c")
+    assert "3 of 4 cells reproduce" in said and f"changed: {cell} iou_final" in said and "(-0.0100)" in said

@@ -1,0 +1,83 @@
+"""A rebuilt table against the one it replaces: which cells reproduced the committed numbers.
+
+A fresh clone re-makes a committed table with ``mos4d-bench leaderboard --suites NAME``; before the
+new table overwrites the old one, each cell's IoU_MOS is compared with the committed row of the same
+cell. Same code, same weights and the same world give the same numbers on the same machine; on
+another machine the simulator's ray casting (Embree) can hit a few points per scan differently and
+a multi-threaded network can sum in another order, which moves an IoU over hundreds of scans in the
+fourth decimal at most (seen for the random baseline, whose draws follow the point counts).
+:data:`TOLERANCE` is the change accepted as reproduced; anything larger is named.
+
+>>> old = pd.DataFrame({"cell": ["a", "b"], "status": ["ok", "ok"], "iou_final": [0.5, 0.4], "iou_online": [0.5, 0.4]})
+>>> new = old.assign(iou_final=[0.5004, 0.38])
+>>> r = compare_boards(old, new)
+>>> r.reproduced, [c["cell"] for c in r.changed]
+(['a'], ['b'])
+>>> for part in r.describe("t").split("; "):
+...     print(part)
+t: 1 of 2 cells reproduce the committed table (|change| <= 0.001 IoU_MOS)
+changed: b iou_final 0.4000 -> 0.3800 (-0.0200)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import pandas as pd
+
+TOLERANCE = 0.001  # IoU_MOS; machine-to-machine noise is ~1e-4 (see the module docstring)
+COLUMNS = ("iou_final", "iou_online")
+
+
+@dataclass
+class Reproduction:
+    """The cells of a rebuilt table that match the committed ones within :data:`TOLERANCE`, and the rest."""
+
+    reproduced: list[str] = field(default_factory=list)
+    changed: list[dict[str, Any]] = field(default_factory=list)
+    new: list[str] = field(default_factory=list)  # no ok row in the committed table to compare with
+    lost: list[str] = field(default_factory=list)  # ok when committed, not ok now
+
+    def describe(self, name: str) -> str:
+        compared = len(self.reproduced) + len(self.changed)
+        text = (f"{name}: {len(self.reproduced)} of {compared} cells reproduce the committed table "
+                f"(|change| <= {TOLERANCE:g} IoU_MOS)")
+        if self.changed:
+            text += "; changed: " + ", ".join(
+                f"{c['cell']} {c['column']} {c['old']:.4f} -> {c['new']:.4f} ({c['new'] - c['old']:+.4f})"
+                for c in self.changed)
+        if self.lost:
+            text += "; ok when committed, not now: " + ", ".join(self.lost)
+        if self.new:
+            text += "; not in the committed table: " + ", ".join(self.new)
+        return text
+
+
+def _ok_rows(board: pd.DataFrame) -> pd.DataFrame:
+    rows = board[board["status"] == "ok"] if "status" in board else board
+    return rows.drop_duplicates("cell").set_index("cell")
+
+
+def compare_boards(committed: pd.DataFrame, rebuilt: pd.DataFrame) -> Reproduction:
+    """Compare every cell that is ``ok`` in ``rebuilt`` with its committed row (IoU_MOS final and online)."""
+    old, now = _ok_rows(committed), _ok_rows(rebuilt)
+    result = Reproduction(lost=[c for c in old.index if c in set(rebuilt["cell"]) and c not in now.index])
+    for cell, row in now.iterrows():
+        if cell not in old.index:
+            result.new.append(str(cell))
+            continue
+        worst = None
+        for column in COLUMNS:
+            if column not in row or column not in old.columns:
+                continue
+            a, b = pd.to_numeric(old.at[cell, column], errors="coerce"), pd.to_numeric(row[column], errors="coerce")
+            if pd.isna(a) or pd.isna(b):
+                continue
+            if abs(b - a) > TOLERANCE and (worst is None or abs(b - a) > abs(worst["new"] - worst["old"])):
+                worst = {"cell": str(cell), "column": column, "old": float(a), "new": float(b)}
+        if worst is None:
+            result.reproduced.append(str(cell))
+        else:
+            result.changed.append(worst)
+    return result
