@@ -41,7 +41,8 @@ def leaderboard_table(board: pd.DataFrame, title: str) -> Table:
 
 
 def run_with_progress(suite, out: Path, data: Path | None, jobs: int, logger, log_runs: bool = False,
-                      force: bool = False, backend="local", address: str | None = None) -> pd.DataFrame:
+                      force: bool = False, backend="local", address: str | None = None,
+                      only: list[str] | None = None) -> pd.DataFrame:
     from mos4d_bench.suites import run_suite
 
     with Progress(None, "cells") as progress:
@@ -52,18 +53,18 @@ def run_with_progress(suite, out: Path, data: Path | None, jobs: int, logger, lo
             progress.update(done)
 
         return run_suite(suite, out, data=data, jobs=jobs, on_cell=on_cell, logger=logger, log_runs=log_runs,
-                         force=force, backend=backend, address=address)
+                         force=force, backend=backend, address=address, only=only)
 
 
-def prepare_models(suite: dict, train_missing: bool, console: Console) -> None:
-    """Train the suite's missing models (``--train-missing``), or say which commands would make them."""
+def prepare_models(suite: dict, train_missing: bool, console: Console, names: list[str] | None = None) -> None:
+    """Train the missing models (``--train-missing``) of the suite, or of ``names``, or say which commands make them."""
     from mos4d_bench.suites.models import model_status, referenced
     from mos4d_bench.suites.models import train_missing as train_models
 
     if train_missing:
-        train_models(suite, echo=lambda text: console.print(f"[cyan]{escape(text)}[/cyan]"))
+        train_models(suite, names=names, echo=lambda text: console.print(f"[cyan]{escape(text)}[/cyan]"))
         return
-    for name in referenced(suite):
+    for name in referenced(suite) if names is None else names:
         status = model_status(suite, name)
         if status.source == "missing":
             console.print(f"[yellow]model {name}: no weights at {escape(str(status.weights))}; its cells will fail. "
@@ -90,10 +91,14 @@ def suite_command(
                                    help="Ray: the output folder is on a filesystem every node shares."),
     train_missing: bool = typer.Option(False, "--train-missing",
                                        help="First run the suite's [train] commands of models without weights."),
+    cells: str | None = typer.Option(None, "--cells",
+                                     help="Run only these cells: comma-separated ids or shell patterns (mos4d*); "
+                                          "several processes or machines sharing --out can each take a part."),
 ) -> None:
     """Run every cell of a suite (finished cells are skipped) and print the leaderboard."""
     from mos4d_bench.suites import find_suite, load_suite
     from mos4d_bench.suites.backends import BackendError, make_backend
+    from mos4d_bench.suites.files import choose_cells, expand_cells, models_of
     from mos4d_bench.viz import make_logger
 
     err = Console(stderr=True, soft_wrap=True)
@@ -102,10 +107,14 @@ def suite_command(
         raise BackendError("--address and --shared-fs are for --backend ray")
     # The local backend is built by run_suite (it records runs to --rerun); others are checked here.
     chosen = backend if backend == "local" else make_backend(backend, address=address, shared_fs=shared_fs)
-    prepare_models(loaded, train_missing, err)
+    only = [c.strip() for c in cells.split(",") if c.strip()] if cells else None
+    # The chosen cells (checked before anything runs) and the models they need; no world is built for this.
+    names = models_of(choose_cells(expand_cells(loaded, out, data, resolve=False), only)) if only else None
+    prepare_models(loaded, train_missing, err, names)
     logger = make_logger(rerun, spawn=rerun_spawn)
     try:
-        board = run_with_progress(loaded, out, data, jobs, logger if logger.enabled else None, backend=chosen)
+        board = run_with_progress(loaded, out, data, jobs, logger if logger.enabled else None, backend=chosen,
+                                  only=only)
     finally:
         logger.close()
     Console().print(leaderboard_table(board, f"{loaded['name']} v{loaded['version']} -> {out / 'leaderboard.md'}"))

@@ -53,6 +53,7 @@ accumulated over their scans. Cells run in :mod:`mos4d_bench.suites.cells`.
 from __future__ import annotations
 
 import copy
+import fnmatch
 import inspect
 import itertools
 import re
@@ -268,3 +269,22 @@ def expand_cells(suite: dict[str, Any], out: str | Path, data: str | Path | None
             cell["fingerprint"] = cell_fingerprint(m["name"], dataset["format"], params)
             cells.append(cell)
     return cells
+
+
+def choose_cells(cells: list[dict[str, Any]], patterns: list[str] | None) -> list[dict[str, Any]]:
+    """The cells whose id matches one of ``patterns`` (shell-style, e.g. ``mos4d*``); all when None.
+
+    A pattern that matches no cell is an error naming the cells there are, so a typo does not
+    silently run nothing.
+    """
+    if not patterns:
+        return cells
+    for pattern in patterns:
+        if not any(fnmatch.fnmatchcase(c["id"], pattern) for c in cells):
+            raise SuiteError(f"--cells {pattern!r} matches no cell (cells: {', '.join(c['id'] for c in cells)})")
+    return [c for c in cells if any(fnmatch.fnmatchcase(c["id"], p) for p in patterns)]
+
+
+def models_of(cells: list[dict[str, Any]]) -> list[str]:
+    """The ``[train]`` models the cells use, in order of first use."""
+    return list(dict.fromkeys(name for c in cells for name in c.get("models") or {}))

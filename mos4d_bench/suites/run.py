@@ -13,7 +13,7 @@ from mos4d_bench.results import write_json
 from mos4d_bench.suites import cells as cells_mod
 from mos4d_bench.suites.backends import CellOps, make_backend
 from mos4d_bench.suites.board import leaderboard, with_params, write_leaderboard
-from mos4d_bench.suites.files import check_suite, expand_cells, load_suite
+from mos4d_bench.suites.files import check_suite, choose_cells, expand_cells, load_suite, models_of
 from mos4d_bench.suites.intervals import add_intervals, suite_scans
 from mos4d_bench.suites.models import train_missing as train_models
 from mos4d_bench.viz.plots import grid_bar_chart, sweep_plot
@@ -30,7 +30,7 @@ def cell_ops() -> CellOps:
 def run_suite(suite: str | Path | dict[str, Any], out: str | Path, data: str | Path | None = None, jobs: int = 1,
               on_cell: Callable[[dict[str, Any], Path, int, int], None] | None = None, logger: Any = None,
               log_runs: bool = False, force: bool = False, backend: Any = "local", address: str | None = None,
-              train_missing: bool = False) -> pd.DataFrame:
+              train_missing: bool = False, only: list[str] | None = None) -> pd.DataFrame:
     """Run every unfinished cell of a suite and write ``leaderboard.csv`` / ``.md`` / ``.png`` in ``out``.
 
     Args:
@@ -46,19 +46,24 @@ def run_suite(suite: str | Path | dict[str, Any], out: str | Path, data: str | P
             instance), or a backend object (:mod:`mos4d_bench.suites.backends`).
         address: the Ray cluster for ``backend="ray"``.
         train_missing: first run the suite's ``[train]`` commands of models without weights.
+        only: run just the cells whose id matches one of these shell-style patterns (the others
+            are left as they are: finished, or shown as not run). Processes or machines sharing
+            the output folder can each take a part of a suite this way.
 
     Returns:
         The leaderboard (also written), one row per cell, sorted by final IoU.
     """
     suite = load_suite(suite) if not isinstance(suite, dict) else check_suite(suite)
-    if train_missing:
-        train_models(suite)
     out = Path(out)
+    if train_missing:
+        chosen = choose_cells(expand_cells(suite, out, data, resolve=False), only) if only else None
+        train_models(suite, names=models_of(chosen) if chosen is not None else None)
     cells = expand_cells(suite, out, data)
+    chosen_ids = {c["id"] for c in choose_cells(cells, only)}
     write_json(out / "suite.json", {"suite": suite, "cells": [c["id"] for c in cells],
                                     "provenance": provenance(suite["run"]["seed"])})
     done = [] if force else [c for c in cells if cells_mod.cell_finished(c)]
-    todo = [c for c in cells if c not in done]
+    todo = [c for c in cells if c not in done and c["id"] in chosen_ids]
     count = len(done)
     for cell in done:
         if on_cell:

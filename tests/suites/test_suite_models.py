@@ -216,6 +216,23 @@ def test_cli_train_missing_and_bad_backends(setup):
     assert res.exit_code == 2 and "for --backend ray" in res.output
 
 
+def test_cli_cells_runs_a_part_of_a_suite_and_trains_only_its_models(setup):
+    path, tmp, calls = setup
+    runner = CliRunner()
+    out = tmp / "parts"
+    res = runner.invoke(app, ["suite", str(path), "--out", str(out), "--cells", "stat*", "--train-missing"])
+    assert res.exit_code == 0, res.output
+    assert calls == [] and (out / "static" / "summary.json").is_file()  # static needs no model: nothing trained
+    assert not (out / "weighted").exists()  # the other cell is left alone, not run and not failed
+    res = runner.invoke(app, ["suite", str(path), "--out", str(out), "--cells", "weighted", "--train-missing"])
+    assert res.exit_code == 0, res.output
+    assert len(calls) == 1 and (out / "weighted" / "summary.json").is_file()
+    board = run_suite(path, out)  # both parts make the whole suite: nothing left to run
+    assert set(board["status"]) == {"ok"} and len(calls) == 1
+    res = runner.invoke(app, ["suite", str(path), "--out", str(out), "--cells", "mos4d*"])
+    assert res.exit_code == 2 and "--cells 'mos4d*' matches no cell (cells: weighted, static)" in " ".join(res.output.split())
+
+
 def test_ray_backend_without_ray_says_how_to_install(setup, monkeypatch):
     import importlib.util
 
