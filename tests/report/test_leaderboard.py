@@ -103,21 +103,26 @@ role = "baseline"
 """
 
 
-def claims_of(tmp_path, proposed, params, split="test"):
+def claims_from(tmp_path, tag, file_name, text):
+    """A one-suite default leaderboard (``text`` with ``{root}`` for the toy data): claims.md and the table."""
     root = tmp_path / "data"
     if not root.exists():
         write_toy_sequence(root, "00", n_scans=8, n_points=300)
         write_toy_sequence(root, "01", n_scans=8, n_points=300, seed=2)
-    folder = tmp_path / f"suites-{proposed}-{split}"
+    folder = tmp_path / f"suites-{tag}"
     folder.mkdir()
-    (folder / "claim-v1.toml").write_text(CLAIM_SUITE.format(name="claim", root=root, split=split,
-                                                             claim="state-of-the-art", proposed=proposed,
-                                                             proposed_params=params))
-    out = tmp_path / f"lb-{proposed}-{split}"
+    (folder / file_name).write_text(text.replace("{root}", str(root)))
+    out = tmp_path / f"lb-{tag}"
     res = CliRunner().invoke(app, ["leaderboard", "--suites-dir", str(folder), "--out", str(out),
-                                   "--runs", str(tmp_path / f"runs-{proposed}-{split}")])
+                                   "--runs", str(tmp_path / f"runs-{tag}")])
     assert res.exit_code == 0, res.output
-    return (out / "claims.md").read_text(), (out / "claim-v1.md").read_text()
+    return (out / "claims.md").read_text(), (out / file_name.replace(".toml", ".md")).read_text()
+
+
+def claims_of(tmp_path, proposed, params, split="test"):
+    text = CLAIM_SUITE.format(name="claim", root="{root}", split=split, claim="state-of-the-art",
+                              proposed=proposed, proposed_params=params)
+    return claims_from(tmp_path, f"{proposed}-{split}", "claim-v1.toml", text)
 
 
 def test_claims_hold_only_when_the_paired_interval_excludes_zero(tmp_path):
@@ -213,7 +218,7 @@ sequences = ["00", "01"]
 leaderboard = true
 split = "test"
 claims = ["generalization"]
-bootstrap = {{ block = 2, resamples = 300 }}
+bootstrap = { block = 2, resamples = 300 }
 [[methods]]
 name = "oracle"
 label = "mine_train=away"
@@ -222,32 +227,23 @@ role = "proposed:transfer"
 name = "random"
 label = "mine_train=here"
 role = "proposed:target"
-params = {{ p = 0.5, seed = 3 }}
+params = { p = 0.5, seed = 3 }
 [[methods]]
 name = "random"
 label = "rival_train=away"
 role = "baseline:transfer"
-params = {{ p = 0.1, seed = 1 }}
+params = { p = 0.1, seed = 1 }
 [[methods]]
 name = "random"
 label = "rival_train=here"
 role = "baseline:target"
-params = {{ p = 0.3, seed = 1 }}
+params = { p = 0.3, seed = 1 }
 """
 
 
 def test_generalization_claim_compares_the_transfer_with_untrained_rivals_and_the_target_training(tmp_path):
-    root = tmp_path / "data"
-    write_toy_sequence(root, "00", n_scans=8, n_points=300)
-    write_toy_sequence(root, "01", n_scans=8, n_points=300, seed=2)
-    folder = tmp_path / "suites"
-    folder.mkdir()
-    (folder / "transfer-v1.toml").write_text(TRANSFER_SUITE.format(root=root))
-    out = tmp_path / "lb"
-    res = CliRunner().invoke(app, ["leaderboard", "--suites-dir", str(folder), "--out", str(out),
-                                   "--runs", str(tmp_path / "runs")])
-    assert res.exit_code == 0, res.output
-    line = next(ln for ln in (out / "claims.md").read_text().splitlines() if ln.startswith("| (ii) "))
+    claims, _ = claims_from(tmp_path, "transfer", "transfer-v1.toml", TRANSFER_SUITE)
+    line = next(ln for ln in claims.splitlines() if ln.startswith("| (ii) "))
     # A perfect transfer beats the rival that was not trained here on every resample ...
     assert "**holds**" in line and "trained on another domain: mine_train=away 1.0000" in line
     assert "without training on this domain vs rival_train=away +" in line

@@ -230,7 +230,8 @@ def test_cli_cells_runs_a_part_of_a_suite_and_trains_only_its_models(setup):
     board = run_suite(path, out)  # both parts make the whole suite: nothing left to run
     assert set(board["status"]) == {"ok"} and len(calls) == 1
     res = runner.invoke(app, ["suite", str(path), "--out", str(out), "--cells", "mos4d*"])
-    assert res.exit_code == 2 and "--cells 'mos4d*' matches no cell (cells: weighted, static)" in " ".join(res.output.split())
+    said = " ".join(res.output.split())
+    assert res.exit_code == 2 and "--cells 'mos4d*' matches no cell (cells: weighted, static)" in said
 
 
 def test_ray_backend_without_ray_says_how_to_install(setup, monkeypatch):
