@@ -17,7 +17,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from mos4d_bench.baselines.lmnet.data import CachedSequence
+from mos4d_bench.baselines.lmnet.data import CachedSequence, reopen_cache
 from mos4d_bench.baselines.lmnet.projection import RangeProjection
 from mos4d_bench.baselines.lmnet.residuals import Normalisation, base_channels
 from mos4d_bench.progress import track
@@ -57,12 +57,9 @@ def cache_semantic(seq, projection: RangeProjection, folder: Path, stride: int =
     int8, the training class of the pixel's point, -1 for empty and ignored pixels. A cache is
     complete once ``done.json`` exists; an interrupted one is rebuilt.
     """
-    folder.mkdir(parents=True, exist_ok=True)
-    done = folder / "done.json"
-    if done.is_file():
-        frames = json.loads(done.read_text())["frames"]
-        return CachedSequence(seq.name, np.load(folder / "inputs.npy", mmap_mode="r"),
-                              np.load(folder / "labels.npy", mmap_mode="r"), frames)
+    cached = reopen_cache(seq.name, folder)
+    if cached is not None:
+        return cached
     chosen = list(range(0, len(seq), stride))
     inputs = np.lib.format.open_memmap(folder / "inputs.npy", mode="w+", dtype=np.float16,
                                        shape=(len(chosen), 5, projection.H, projection.W))
@@ -82,7 +79,7 @@ def cache_semantic(seq, projection: RangeProjection, folder: Path, stride: int =
     inputs.flush()
     labels.flush()
     frames = [seq.frames[i] for i in chosen]
-    done.write_text(json.dumps({"sequence": seq.name, "frames": frames}))
+    (folder / "done.json").write_text(json.dumps({"sequence": seq.name, "frames": frames}))
     return CachedSequence(seq.name, inputs, labels, frames)
 
 

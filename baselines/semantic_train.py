@@ -35,7 +35,6 @@ this sitting after so many seconds; ``--resume`` continues), ``point_eval`` (tru
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 from typing import Any
 
@@ -70,6 +69,7 @@ from mos4d_bench.scoring.confusion import Confusion
 from mos4d_bench.seeding import seed_everything
 from mos4d_bench.training import Checkpointer, CurveLog, History, TrainConfig, hardware, write_model_card
 from mos4d_bench.training.card import data_record
+from mos4d_bench.training.sittings import Progress, Validation, run_epochs
 
 DEFAULTS: dict[str, Any] = {
     "dropout": 0.2, "crop": 512, "batch": 4, "lr": 1e-3, "weight_decay": 1e-4, "epsilon_w": 1e-3, "stride": 1,
@@ -178,76 +178,46 @@ def train(config: TrainConfig) -> dict[str, Any]:
     if state and state.get("geometry") not in (None, geometry):
         raise ValueError(f"{ckpt.last} was trained on {state['geometry']} range images, this sitting asks for "
                          f"{geometry}; resume with the first sitting's H/W/fov_up/fov_down")
-    if state:
-        epoch, step_in_epoch, global_step = state["epoch"], state["step_in_epoch"], state["global_step"]
-    else:
-        epoch, step_in_epoch, global_step = 0, 0, 0
-    best_miou, best_epoch = (state["best_miou"], state["best_epoch"]) if state else (-1.0, -1)
+    progress = Progress.of(state, "best_miou")
     best_val = state.get("best_val") if state else None
-    elapsed = state["elapsed_s"] if state else 0.0
-    curves = CurveLog(out, resume=state is not None)
     history = History.of(state)
-    history.begin(config.command(), data_record(config, train_seqs + val_seqs), global_step, plain_options(opts))
+    history.begin(config.command(), data_record(config, train_seqs + val_seqs), progress.global_step,
+                  plain_options(opts))
     items = [(c, i) for c, cache_ in enumerate(train_caches) for i in range(len(cache_))]
     batch = int(opts["batch"])
-    n_batches = len(items) // batch or 1
 
-    def save_last(step_in: int) -> None:
-        ckpt.save_last(model, optimizer, epoch=epoch, step_in_epoch=step_in, global_step=global_step,
-                       best_miou=best_miou, best_epoch=best_epoch, best_val=best_val, geometry=geometry,
-                       elapsed_s=time.monotonic() - started, history=history.records())
+    def step(indices: np.ndarray, rng: np.random.Generator) -> float:
+        x, y = load_batch(train_caches, [items[j] for j in indices], norm, crop=int(opts["crop"]), rng=rng)
+        x, y = pad16(x, y)
+        loss = weighted_nll(model(x.to(device)), y.to(device), weight)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        return loss.item()
 
-    started = time.monotonic() - elapsed
-    sitting_started = time.monotonic()
-    sitting_ends = time.monotonic() + float(opts["budget_s"]) if opts["budget_s"] else float("inf")
-    model.train()
-    while epoch < epochs:
-        # Order and augmentation are functions of (seed, epoch, batch): a resumed epoch continues exactly.
-        order = np.random.default_rng([config.seed, epoch]).permutation(len(items))
-        losses, stopped = [], None
-        for b in track(range(step_in_epoch, n_batches), description=f"semantic SalsaNext epoch {epoch + 1}/{epochs}"):
-            picked = [items[j] for j in order[b * batch:(b + 1) * batch]]
-            x, y = load_batch(train_caches, picked, norm, crop=int(opts["crop"]),
-                              rng=np.random.default_rng([config.seed, epoch, b]))
-            x, y = pad16(x, y)
-            loss = weighted_nll(model(x.to(device)), y.to(device), weight)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-            losses.append(loss.item())
-            global_step += 1
-            out_of_time = time.monotonic() > sitting_ends
-            if global_step % int(opts["save_every"]) == 0 or out_of_time:
-                history.update(global_step, time.monotonic() - sitting_started, epoch=epoch)
-                save_last(b + 1)
-            if out_of_time and b + 1 < n_batches:
-                stopped = b + 1
-                break
-        if stopped is not None:
-            print(f"budget_s reached in epoch {epoch + 1} at batch {stopped}/{n_batches}; continue with --resume",
-                  flush=True)
-            break
+    def validate() -> Validation:
         val, val_loss = pixel_validation(model, val_caches, norm, int(opts["val_stride"]), weight, device)
-        epoch, step_in_epoch = epoch + 1, 0
-        history.update(global_step, time.monotonic() - sitting_started, epoch=epoch, val_miou_pixels=val["miou"])
-        if np.nan_to_num(val["miou"], nan=0.0) > best_miou:  # NaN: no labelled validation pixel
-            best_miou, best_epoch = float(np.nan_to_num(val["miou"], nan=0.0)), epoch
-            best_val = {k: val[k] for k in ("miou", "iou", "absent")}
-            state_dict = {k: v.cpu() for k, v in model.state_dict().items()}  # loads anywhere
-            ckpt.save_best({"state_dict": state_dict, "config": net_config, "norm": norm.to_dict(),
-                            "classes": dict(LEARNING_MAP_INV), "class_weights": [float(w) for w in weights],
-                            "meta": {"epoch": epoch, "val_miou_pixels": val["miou"], "command": config.command()},
-                            "history": history.records()})
-        curves.log(epoch=epoch, step=global_step, train_loss=float(np.mean(losses)) if losses else float("nan"),
-                   val_loss=val_loss, val_miou=val["miou"], elapsed_s=time.monotonic() - started)
-        print(f"epoch {epoch}: train loss {curves.rows[-1]['train_loss']:.4f} val loss {val_loss:.4f} "
-              f"val mIoU (pixels) {val['miou']:.4f} best {best_miou:.4f}", flush=True)
-        save_last(0)
-        if time.monotonic() > sitting_ends:
-            break
+        # NaN: no labelled validation pixel, which must not become the best epoch.
+        return Validation(float(np.nan_to_num(val["miou"], nan=0.0)), val_loss,
+                          history={"val_miou_pixels": val["miou"]}, curves={"val_miou": val["miou"]}, extra=val)
 
-    curves.plot()
-    train_time = time.monotonic() - started
+    def save_best(epoch: int, validation: Validation) -> None:
+        nonlocal best_val
+        val = validation.extra
+        best_val = {k: val[k] for k in ("miou", "iou", "absent")}
+        state_dict = {k: v.cpu() for k, v in model.state_dict().items()}  # loads anywhere
+        ckpt.save_best({"state_dict": state_dict, "config": net_config, "norm": norm.to_dict(),
+                        "classes": dict(LEARNING_MAP_INV), "class_weights": [float(w) for w in weights],
+                        "meta": {"epoch": epoch, "val_miou_pixels": val["miou"], "command": config.command()},
+                        "history": history.records()})
+
+    progress, train_time = run_epochs(
+        name="semantic SalsaNext", score_name="val mIoU (pixels)", epochs=epochs, n_items=len(items), batch=batch,
+        seed=config.seed, budget_s=opts["budget_s"], save_every=int(opts["save_every"]), model=model,
+        optimizer=optimizer, ckpt=ckpt, history=history, curves=CurveLog(out, resume=state is not None),
+        progress=progress, best_key="best_miou", step=step, validate=validate, save_best=save_best,
+        last_state=lambda: {"best_val": best_val, "geometry": geometry})
+    epoch, global_step, best_miou, best_epoch = progress.epoch, progress.global_step, progress.best, progress.best_epoch
     if epoch < epochs:
         return {"finished": False, "epoch": epoch, "global_step": global_step, "val_miou_pixels": best_miou,
                 "training_time_s": round(train_time, 1)}

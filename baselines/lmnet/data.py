@@ -39,6 +39,19 @@ def cache_key(*parts: object) -> str:
     return hashlib.sha1(json.dumps([str(p) for p in parts]).encode()).hexdigest()[:10]
 
 
+def reopen_cache(name: str, folder: Path) -> CachedSequence | None:
+    """A complete cache in ``folder`` (its ``done.json`` is written last), memory-mapped; else None.
+
+    Creates ``folder`` so that a cache can be written there next.
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    done = folder / "done.json"
+    if not done.is_file():
+        return None
+    return CachedSequence(name, np.load(folder / "inputs.npy", mmap_mode="r"),
+                          np.load(folder / "labels.npy", mmap_mode="r"), json.loads(done.read_text())["frames"])
+
+
 def cache_sequence(seq, projection: RangeProjection, n_residuals: int, folder: Path, stride: int = 1,
                    min_range: float = 2.0, max_range: float = 50.0) -> CachedSequence:
     """Compute (or reopen) the cached inputs of every ``stride``-th scan of ``seq``.
@@ -46,12 +59,9 @@ def cache_sequence(seq, projection: RangeProjection, n_residuals: int, folder: P
     Past scans for the residuals are the sequence's true predecessors, whatever the stride.
     A cache is complete only once ``done.json`` exists; an interrupted one is rebuilt.
     """
-    folder.mkdir(parents=True, exist_ok=True)
-    done = folder / "done.json"
-    if done.is_file():
-        frames = json.loads(done.read_text())["frames"]
-        return CachedSequence(seq.name, np.load(folder / "inputs.npy", mmap_mode="r"),
-                              np.load(folder / "labels.npy", mmap_mode="r"), frames)
+    cached = reopen_cache(seq.name, folder)
+    if cached is not None:
+        return cached
     if not seq.has_labels:
         raise ValueError(f"sequence {seq.name} has no labels; lmnet training needs them")
     chosen = list(range(0, len(seq), stride))
@@ -82,7 +92,7 @@ def cache_sequence(seq, projection: RangeProjection, n_residuals: int, folder: P
     inputs.flush()
     labels.flush()
     frames = [seq.frames[i] for i in chosen]
-    done.write_text(json.dumps({"sequence": seq.name, "frames": frames}))
+    (folder / "done.json").write_text(json.dumps({"sequence": seq.name, "frames": frames}))
     return CachedSequence(seq.name, inputs, labels, frames)
 
 

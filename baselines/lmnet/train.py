@@ -21,7 +21,6 @@ are stored with the weights, and the method takes them from there.
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import numpy as np
@@ -39,6 +38,7 @@ from mos4d_bench.scoring.confusion import Confusion
 from mos4d_bench.seeding import seed_everything
 from mos4d_bench.training import Checkpointer, CurveLog, History, TrainConfig, hardware, write_model_card
 from mos4d_bench.training.card import data_record
+from mos4d_bench.training.sittings import Progress, Validation, run_epochs
 
 DEFAULTS: dict[str, Any] = {
     "n_residuals": 8, "widths": "16-16-32-64-64", "dropout": 0.1, "crop": 512, "batch": 4, "lr": 1e-3,
@@ -155,71 +155,36 @@ def train(config: TrainConfig) -> dict[str, Any]:
     optimizer = torch.optim.Adam(model.parameters(), lr=float(opts["lr"]), weight_decay=float(opts["weight_decay"]))
     ckpt = Checkpointer(out)
     state = ckpt.load_last(model, optimizer) if config.resume else None
-    if state:
-        epoch, step_in_epoch, global_step = state["epoch"], state["step_in_epoch"], state["global_step"]
-    else:
-        epoch, step_in_epoch, global_step = 0, 0, 0
-    best_iou, best_epoch = (state["best_iou"], state["best_epoch"]) if state else (-1.0, -1)
-    elapsed = state["elapsed_s"] if state else 0.0
-    curves = CurveLog(out, resume=state is not None)
+    progress = Progress.of(state, "best_iou")
     history = History.of(state)
-    history.begin(config.command(), data_record(config, train_seqs + val_seqs), global_step, plain_options(opts))
+    history.begin(config.command(), data_record(config, train_seqs + val_seqs), progress.global_step,
+                  plain_options(opts))
     items = [(c, i) for c, cache_ in enumerate(train_caches) for i in range(len(cache_))]
     batch, pos_weight = int(opts["batch"]), class_weight(train_caches, opts["pos_weight"])
-    n_batches = len(items) // batch or 1
 
-    started = time.monotonic() - elapsed
-    sitting_started = time.monotonic()
-    sitting_ends = time.monotonic() + float(opts["budget_s"]) if opts["budget_s"] else float("inf")
-    model.train()
-    while epoch < epochs:
-        # Order and augmentation are functions of (seed, epoch, batch), so a resumed epoch
-        # continues exactly where the interrupted one stopped.
-        order = np.random.default_rng([config.seed, epoch]).permutation(len(items))
-        losses, stopped = [], None
-        for b in track(range(step_in_epoch, n_batches), description=f"lmnet epoch {epoch + 1}/{epochs}"):
-            picked = [items[j] for j in order[b * batch:(b + 1) * batch]]
-            x, y = load_batch(train_caches, picked, norm, crop=int(opts["crop"]),
-                              rng=np.random.default_rng([config.seed, epoch, b]))
-            loss = bce(model(x), y, pos_weight)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-            losses.append(loss.item())
-            global_step += 1
-            out_of_time = time.monotonic() > sitting_ends
-            if global_step % int(opts["save_every"]) == 0 or out_of_time:
-                history.update(global_step, time.monotonic() - sitting_started, epoch=epoch)
-                ckpt.save_last(model, optimizer, epoch=epoch, step_in_epoch=b + 1, global_step=global_step,
-                               best_iou=best_iou, best_epoch=best_epoch, elapsed_s=time.monotonic() - started,
-                               history=history.records())
-            if out_of_time and b + 1 < n_batches:
-                stopped = b + 1
-                break
-        if stopped is not None:
-            print(f"budget_s reached in epoch {epoch + 1} at batch {stopped}/{n_batches}; continue with --resume",
-                  flush=True)
-            break
+    def step(indices: np.ndarray, rng: np.random.Generator) -> float:
+        x, y = load_batch(train_caches, [items[j] for j in indices], norm, crop=int(opts["crop"]), rng=rng)
+        loss = bce(model(x), y, pos_weight)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        return loss.item()
+
+    def validate() -> Validation:
         val_iou, val_loss = pixel_validation(model, val_caches, norm, int(opts["val_stride"]), pos_weight)
-        epoch, step_in_epoch = epoch + 1, 0
-        history.update(global_step, time.monotonic() - sitting_started, epoch=epoch, val_iou_pixels=val_iou)
-        if val_iou > best_iou:
-            best_iou, best_epoch = val_iou, epoch
-            ckpt.save_best({"state_dict": model.state_dict(), "config": net_config, "norm": norm.to_dict(),
-                            "meta": {"epoch": epoch, "val_iou_pixels": val_iou, "command": config.command()},
-                            "history": history.records()})
-        curves.log(epoch=epoch, step=global_step, train_loss=float(np.mean(losses)) if losses else float("nan"),
-                   val_loss=val_loss, val_iou=val_iou, elapsed_s=time.monotonic() - started)
-        print(f"epoch {epoch}: train loss {curves.rows[-1]['train_loss']:.4f} val loss {val_loss:.4f} "
-              f"val IoU (pixels) {val_iou:.4f} best {best_iou:.4f}", flush=True)
-        ckpt.save_last(model, optimizer, epoch=epoch, step_in_epoch=0, global_step=global_step,
-                       best_iou=best_iou, best_epoch=best_epoch, elapsed_s=time.monotonic() - started,
-                       history=history.records())
-        if time.monotonic() > sitting_ends:
-            break
+        return Validation(val_iou, val_loss, history={"val_iou_pixels": val_iou}, curves={"val_iou": val_iou})
 
-    curves.plot()
-    train_time = time.monotonic() - started
+    def save_best(epoch: int, val: Validation) -> None:
+        ckpt.save_best({"state_dict": model.state_dict(), "config": net_config, "norm": norm.to_dict(),
+                        "meta": {"epoch": epoch, "val_iou_pixels": val.score, "command": config.command()},
+                        "history": history.records()})
+
+    progress, train_time = run_epochs(
+        name="lmnet", score_name="val IoU (pixels)", epochs=epochs, n_items=len(items), batch=batch, seed=config.seed,
+        budget_s=opts["budget_s"], save_every=int(opts["save_every"]), model=model, optimizer=optimizer, ckpt=ckpt,
+        history=history, curves=CurveLog(out, resume=state is not None), progress=progress,
+        best_key="best_iou", step=step, validate=validate, save_best=save_best)
+    epoch, global_step, best_iou, best_epoch = progress.epoch, progress.global_step, progress.best, progress.best_epoch
     if epoch < epochs:
         return {"finished": False, "epoch": epoch, "global_step": global_step, "val_iou_pixels": best_iou,
                 "training_time_s": round(train_time, 1)}

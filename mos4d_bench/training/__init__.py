@@ -13,6 +13,8 @@ to the method, named by the method class's ``trainer = "module:function"`` attri
 - :mod:`~mos4d_bench.training.checkpoints`: ``last.pt`` / ``best.pt``, written atomically, read as data.
 - :mod:`~mos4d_bench.training.curves`: ``curves.csv`` and ``curves.png``.
 - :mod:`~mos4d_bench.training.card`: the history of sittings and the model card made from it.
+- :mod:`~mos4d_bench.training.sittings`: the epoch loop of the range-image trainers (lmnet, semantic
+  SalsaNext): batches, ``budget_s`` stops, validation, best and last (imported by them, not here).
 """
 
 from mos4d_bench.training.card import History, hardware, write_model_card
