@@ -145,8 +145,11 @@ def build(suites: list[str] | None = None, out: str | Path = "leaderboard", runs
         written += write_suite_report(suite, board, out, runs / stem, other, data, scans[stem])
         written.append(scans[stem].write(out / f"{stem}{SCANS_SUFFIX}"))
         entries.append(_entry(suite, board))
-    kept = [load_suite(path) for path in defaults if Path(path).stem not in boards]
-    for suite in kept:  # default suites not gathered now: their committed tables (and per-scan counts)
+    rebuilt = {Path(suite["path"]).stem for suite in loaded.values()}
+    # Default suites not rebuilt now (a suite read only as another's comparison included): their
+    # committed tables and per-scan counts, what the index and the claims stand on.
+    kept = [load_suite(path) for path in defaults if Path(path).stem not in rebuilt]
+    for suite in kept:
         stem = Path(suite["path"]).stem
         committed = committed_board(out, stem)
         if committed is None:

@@ -274,3 +274,32 @@ def test_a_rebuild_says_which_cells_reproduce_the_committed_table(tmp_path):
     table.to_csv(out / "toy-base.csv", index=False)
     said = build(tmp_path / "runs-c")
     assert "3 of 4 cells reproduce" in said and f"changed: {cell} iou_final" in said and "(-0.0100)" in said
+
+
+SHIFT = """
+name = "shift"
+version = 1
+[dataset]
+root = "{root}"
+sequences = ["00", "01"]
+[report]
+leaderboard = true
+order = 50
+compare = {{ suite = "claim-v1", label = "before", columns = ["iou_final"] }}
+[[methods]]
+name = "oracle"
+role = "baseline"
+"""
+
+
+def test_a_partial_build_of_a_suite_comparing_with_another_keeps_that_ones_committed_table(tmp_path):
+    claims, _ = claims_of(tmp_path, "oracle", "{}")
+    folder, out = tmp_path / "suites-oracle-test", tmp_path / "lb-oracle-test"
+    (folder / "shift-v1.toml").write_text(SHIFT.format(root=tmp_path / "data"))
+    res = CliRunner().invoke(app, ["leaderboard", "--suites-dir", str(folder), "--suites", "shift-v1", "--out",
+                                   str(out), "--runs", str(tmp_path / "runs-oracle-test")])
+    assert res.exit_code == 0, res.output
+    assert "iou_final_before" in (out / "shift-v1.md").read_text()  # the compared suite's runs were read ...
+    index = (out / "README.md").read_text()
+    assert "| claim |" in index and "| shift |" in index  # ... and its committed table stays in the index
+    assert (out / "claims.md").read_text() == claims
