@@ -2,11 +2,12 @@
 
 A fresh clone re-makes a committed table with ``mos4d-bench leaderboard --suites NAME``; before the
 new table overwrites the old one, each cell's IoU_MOS is compared with the committed row of the same
-cell. Same code, same weights and the same world give the same numbers on the same machine; on
-another machine the simulator's ray casting (Embree) can hit a few points per scan differently and
-a multi-threaded network can sum in another order, which moves an IoU over hundreds of scans in the
-fourth decimal at most (seen for the random baseline, whose draws follow the point counts).
-:data:`TOLERANCE` is the change accepted as reproduced; anything larger is named.
+cell. Same code, weights and world bytes give the same numbers. The synthetic world's bytes are
+not identical across machines, though: its ray casting (Embree) hits a few points per scan
+differently on another CPU, so a cell re-run elsewhere moves by a few thousandths on a 100-scan
+validation sequence and by less on the 800-scan test split, well inside the intervals.
+:data:`TOLERANCE` is the change accepted as reproduced; the largest change is always printed, and
+anything beyond the tolerance is named.
 
 >>> old = pd.DataFrame({"cell": ["a", "b"], "status": ["ok", "ok"], "iou_final": [0.5, 0.4], "iou_online": [0.5, 0.4]})
 >>> new = old.assign(iou_final=[0.5004, 0.38])
@@ -15,7 +16,7 @@ fourth decimal at most (seen for the random baseline, whose draws follow the poi
 (['a'], ['b'])
 >>> for part in r.describe("t").split("; "):
 ...     print(part)
-t: 1 of 2 cells reproduce the committed table (|change| <= 0.001 IoU_MOS)
+t: 1 of 2 cells reproduce the committed table (|change| <= 0.01 IoU_MOS, largest -0.0200: b iou_final)
 changed: b iou_final 0.4000 -> 0.3800 (-0.0200)
 """
 
@@ -26,7 +27,7 @@ from typing import Any
 
 import pandas as pd
 
-TOLERANCE = 0.001  # IoU_MOS; machine-to-machine noise is ~1e-4 (see the module docstring)
+TOLERANCE = 0.01  # IoU_MOS: above the machine-to-machine change of the world's bytes, below any interval's half-width
 COLUMNS = ("iou_final", "iou_online")
 
 
@@ -36,13 +37,18 @@ class Reproduction:
 
     reproduced: list[str] = field(default_factory=list)
     changed: list[dict[str, Any]] = field(default_factory=list)
+    largest: dict[str, Any] | None = None  # the largest change of any compared cell, within tolerance or not
     new: list[str] = field(default_factory=list)  # no ok row in the committed table to compare with
     lost: list[str] = field(default_factory=list)  # ok when committed, not ok now
 
     def describe(self, name: str) -> str:
         compared = len(self.reproduced) + len(self.changed)
         text = (f"{name}: {len(self.reproduced)} of {compared} cells reproduce the committed table "
-                f"(|change| <= {TOLERANCE:g} IoU_MOS)")
+                f"(|change| <= {TOLERANCE:g} IoU_MOS")
+        if self.largest is not None:
+            c = self.largest
+            text += f", largest {c['new'] - c['old']:+.4f}: {c['cell']} {c['column']}"
+        text += ")"
         if self.changed:
             text += "; changed: " + ", ".join(
                 f"{c['cell']} {c['column']} {c['old']:.4f} -> {c['new']:.4f} ({c['new'] - c['old']:+.4f})"
@@ -74,9 +80,12 @@ def compare_boards(committed: pd.DataFrame, rebuilt: pd.DataFrame) -> Reproducti
             a, b = pd.to_numeric(old.at[cell, column], errors="coerce"), pd.to_numeric(row[column], errors="coerce")
             if pd.isna(a) or pd.isna(b):
                 continue
-            if abs(b - a) > TOLERANCE and (worst is None or abs(b - a) > abs(worst["new"] - worst["old"])):
+            if worst is None or abs(b - a) > abs(worst["new"] - worst["old"]):
                 worst = {"cell": str(cell), "column": column, "old": float(a), "new": float(b)}
-        if worst is None:
+        if worst is not None and (result.largest is None or abs(worst["new"] - worst["old"])
+                                  > abs(result.largest["new"] - result.largest["old"])):
+            result.largest = worst
+        if worst is None or abs(worst["new"] - worst["old"]) <= TOLERANCE:
             result.reproduced.append(str(cell))
         else:
             result.changed.append(worst)

@@ -270,10 +270,10 @@ def test_a_rebuild_says_which_cells_reproduce_the_committed_table(tmp_path):
     # A committed number the code does not produce is named, with its change.
     table = pd.read_csv(out / "toy-base.csv")
     cell = table["cell"].iloc[0]
-    table.loc[0, "iou_final"] += 0.01
+    table.loc[0, "iou_final"] += 0.05
     table.to_csv(out / "toy-base.csv", index=False)
     said = build(tmp_path / "runs-c")
-    assert "3 of 4 cells reproduce" in said and f"changed: {cell} iou_final" in said and "(-0.0100)" in said
+    assert "3 of 4 cells reproduce" in said and f"changed: {cell} iou_final" in said and "(-0.0500)" in said
 
 
 SHIFT = """
