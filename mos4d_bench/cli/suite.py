@@ -98,7 +98,7 @@ def suite_command(
     """Run every cell of a suite (finished cells are skipped) and print the leaderboard."""
     from mos4d_bench.suites import find_suite, load_suite
     from mos4d_bench.suites.backends import BackendError, make_backend
-    from mos4d_bench.suites.files import choose_cells, expand_cells, models_of
+    from mos4d_bench.suites.files import chosen_models
     from mos4d_bench.viz import make_logger
 
     err = Console(stderr=True, soft_wrap=True)
@@ -108,9 +108,7 @@ def suite_command(
     # The local backend is built by run_suite (it records runs to --rerun); others are checked here.
     chosen = backend if backend == "local" else make_backend(backend, address=address, shared_fs=shared_fs)
     only = [c.strip() for c in cells.split(",") if c.strip()] if cells else None
-    # The chosen cells (checked before anything runs) and the models they need; no world is built for this.
-    names = models_of(choose_cells(expand_cells(loaded, out, data, resolve=False), only)) if only else None
-    prepare_models(loaded, train_missing, err, names)
+    prepare_models(loaded, train_missing, err, chosen_models(loaded, out, data, only))  # checks --cells first
     logger = make_logger(rerun, spawn=rerun_spawn)
     try:
         board = run_with_progress(loaded, out, data, jobs, logger if logger.enabled else None, backend=chosen,

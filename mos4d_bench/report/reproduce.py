@@ -31,19 +31,32 @@ TOLERANCE = 0.01  # IoU_MOS: above the machine-to-machine change of the world's 
 COLUMNS = ("iou_final", "iou_online")
 
 
+def _size(change: dict[str, Any]) -> float:
+    return abs(change["new"] - change["old"])
+
+
 @dataclass
 class Reproduction:
-    """The cells of a rebuilt table that match the committed ones within :data:`TOLERANCE`, and the rest."""
+    """Each compared cell's largest change against the committed table; which are within :data:`TOLERANCE`."""
 
-    reproduced: list[str] = field(default_factory=list)
-    changed: list[dict[str, Any]] = field(default_factory=list)
-    largest: dict[str, Any] | None = None  # the largest change of any compared cell, within tolerance or not
+    compared: list[tuple[str, dict[str, Any] | None]] = field(default_factory=list)  # None: nothing numeric
     new: list[str] = field(default_factory=list)  # no ok row in the committed table to compare with
     lost: list[str] = field(default_factory=list)  # ok when committed, not ok now
 
+    @property
+    def reproduced(self) -> list[str]:
+        return [cell for cell, change in self.compared if change is None or _size(change) <= TOLERANCE]
+
+    @property
+    def changed(self) -> list[dict[str, Any]]:
+        return [change for _, change in self.compared if change is not None and _size(change) > TOLERANCE]
+
+    @property
+    def largest(self) -> dict[str, Any] | None:
+        return max((change for _, change in self.compared if change is not None), key=_size, default=None)
+
     def describe(self, name: str) -> str:
-        compared = len(self.reproduced) + len(self.changed)
-        text = (f"{name}: {len(self.reproduced)} of {compared} cells reproduce the committed table "
+        text = (f"{name}: {len(self.reproduced)} of {len(self.compared)} cells reproduce the committed table "
                 f"(|change| <= {TOLERANCE:g} IoU_MOS")
         if self.largest is not None:
             c = self.largest
@@ -73,20 +86,12 @@ def compare_boards(committed: pd.DataFrame, rebuilt: pd.DataFrame) -> Reproducti
         if cell not in old.index:
             result.new.append(str(cell))
             continue
-        worst = None
+        changes = []
         for column in COLUMNS:
             if column not in row or column not in old.columns:
                 continue
             a, b = pd.to_numeric(old.at[cell, column], errors="coerce"), pd.to_numeric(row[column], errors="coerce")
-            if pd.isna(a) or pd.isna(b):
-                continue
-            if worst is None or abs(b - a) > abs(worst["new"] - worst["old"]):
-                worst = {"cell": str(cell), "column": column, "old": float(a), "new": float(b)}
-        if worst is not None and (result.largest is None or abs(worst["new"] - worst["old"])
-                                  > abs(result.largest["new"] - result.largest["old"])):
-            result.largest = worst
-        if worst is None or abs(worst["new"] - worst["old"]) <= TOLERANCE:
-            result.reproduced.append(str(cell))
-        else:
-            result.changed.append(worst)
+            if not (pd.isna(a) or pd.isna(b)):
+                changes.append({"cell": str(cell), "column": column, "old": float(a), "new": float(b)})
+        result.compared.append((str(cell), max(changes, key=_size, default=None)))
     return result

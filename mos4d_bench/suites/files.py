@@ -288,3 +288,12 @@ def choose_cells(cells: list[dict[str, Any]], patterns: list[str] | None) -> lis
 def models_of(cells: list[dict[str, Any]]) -> list[str]:
     """The ``[train]`` models the cells use, in order of first use."""
     return list(dict.fromkeys(name for c in cells for name in c.get("models") or {}))
+
+
+def chosen_models(suite: dict[str, Any], out: str | Path, data: str | Path | None,
+                  patterns: list[str] | None) -> list[str] | None:
+    """The models the cells matching ``patterns`` use (checking the patterns first, building no world);
+    None, meaning every model the suite uses, without patterns."""
+    if not patterns:
+        return None
+    return models_of(choose_cells(expand_cells(suite, out, data, resolve=False), patterns))

@@ -13,7 +13,7 @@ from mos4d_bench.results import write_json
 from mos4d_bench.suites import cells as cells_mod
 from mos4d_bench.suites.backends import CellOps, make_backend
 from mos4d_bench.suites.board import leaderboard, with_params, write_leaderboard
-from mos4d_bench.suites.files import check_suite, choose_cells, expand_cells, load_suite, models_of
+from mos4d_bench.suites.files import check_suite, choose_cells, chosen_models, expand_cells, load_suite
 from mos4d_bench.suites.intervals import add_intervals, suite_scans
 from mos4d_bench.suites.models import train_missing as train_models
 from mos4d_bench.viz.plots import grid_bar_chart, sweep_plot
@@ -56,8 +56,7 @@ def run_suite(suite: str | Path | dict[str, Any], out: str | Path, data: str | P
     suite = load_suite(suite) if not isinstance(suite, dict) else check_suite(suite)
     out = Path(out)
     if train_missing:
-        chosen = choose_cells(expand_cells(suite, out, data, resolve=False), only) if only else None
-        train_models(suite, names=models_of(chosen) if chosen is not None else None)
+        train_models(suite, names=chosen_models(suite, out, data, only))
     cells = expand_cells(suite, out, data)
     chosen_ids = {c["id"] for c in choose_cells(cells, only)}
     write_json(out / "suite.json", {"suite": suite, "cells": [c["id"] for c in cells],

@@ -76,7 +76,7 @@ def test_leaderboard_writes_tables_plots_claims_and_index_then_gathers(tmp_path)
     assert missing.exit_code == 2 and "no results" in missing.output
 
 
-CLAIM_SUITE = """
+CLAIM_HEADER = """
 name = "{name}"
 version = 1
 [dataset]
@@ -87,6 +87,9 @@ leaderboard = true
 split = "{split}"
 claims = ["{claim}"]
 bootstrap = {{ block = 2, resamples = 300 }}
+"""
+
+CLAIM_METHODS = """
 [[methods]]
 name = "{proposed}"
 label = "mine"
@@ -103,26 +106,26 @@ role = "baseline"
 """
 
 
-def claims_from(tmp_path, tag, file_name, text):
-    """A one-suite default leaderboard (``text`` with ``{root}`` for the toy data): claims.md and the table."""
+def claims_from(tmp_path, tag, name, claim, methods, split="test"):
+    """A default leaderboard of one toy suite serving ``claim`` with these ``[[methods]]``: claims.md and the table."""
     root = tmp_path / "data"
     if not root.exists():
         write_toy_sequence(root, "00", n_scans=8, n_points=300)
         write_toy_sequence(root, "01", n_scans=8, n_points=300, seed=2)
     folder = tmp_path / f"suites-{tag}"
     folder.mkdir()
-    (folder / file_name).write_text(text.replace("{root}", str(root)))
+    header = CLAIM_HEADER.format(name=name, root=root, split=split, claim=claim)
+    (folder / f"{name}-v1.toml").write_text(header + methods)
     out = tmp_path / f"lb-{tag}"
     res = CliRunner().invoke(app, ["leaderboard", "--suites-dir", str(folder), "--out", str(out),
                                    "--runs", str(tmp_path / f"runs-{tag}")])
     assert res.exit_code == 0, res.output
-    return (out / "claims.md").read_text(), (out / file_name.replace(".toml", ".md")).read_text()
+    return (out / "claims.md").read_text(), (out / f"{name}-v1.md").read_text()
 
 
 def claims_of(tmp_path, proposed, params, split="test"):
-    text = CLAIM_SUITE.format(name="claim", root="{root}", split=split, claim="state-of-the-art",
-                              proposed=proposed, proposed_params=params)
-    return claims_from(tmp_path, f"{proposed}-{split}", "claim-v1.toml", text)
+    methods = CLAIM_METHODS.format(proposed=proposed, proposed_params=params)
+    return claims_from(tmp_path, f"{proposed}-{split}", "claim", "state-of-the-art", methods, split)
 
 
 def test_claims_hold_only_when_the_paired_interval_excludes_zero(tmp_path):
@@ -208,17 +211,7 @@ def test_a_partial_build_keeps_the_other_tables_in_the_index_and_the_claims_it_c
     assert lone.exit_code == 0 and "**not run**" in (tmp_path / "lb-new" / "claims.md").read_text()
 
 
-TRANSFER_SUITE = """
-name = "transfer"
-version = 1
-[dataset]
-root = "{root}"
-sequences = ["00", "01"]
-[report]
-leaderboard = true
-split = "test"
-claims = ["generalization"]
-bootstrap = { block = 2, resamples = 300 }
+TRANSFER_METHODS = """
 [[methods]]
 name = "oracle"
 label = "mine_train=away"
@@ -242,7 +235,7 @@ params = { p = 0.3, seed = 1 }
 
 
 def test_generalization_claim_compares_the_transfer_with_untrained_rivals_and_the_target_training(tmp_path):
-    claims, _ = claims_from(tmp_path, "transfer", "transfer-v1.toml", TRANSFER_SUITE)
+    claims, _ = claims_from(tmp_path, "transfer", "transfer", "generalization", TRANSFER_METHODS)
     line = next(ln for ln in claims.splitlines() if ln.startswith("| (ii) "))
     # A perfect transfer beats the rival that was not trained here on every resample ...
     assert "**holds**" in line and "trained on another domain: mine_train=away 1.0000" in line
