@@ -5,7 +5,8 @@ whose code or weights changed is *stale*: re-run on resume, shown as ``stale`` (
 commit it ran at) when gathered without running. The fingerprint hashes the method's
 sources, the reader's and the harness's (:mod:`mos4d_bench.fingerprint`: imports followed
 transitively, docstrings and comments ignored), the weights files in its parameters and the
-content of the folders they name (an imported prediction folder).
+content of the folders they name (an imported prediction folder), except a ``cache`` folder
+(:data:`MEMOS`: a memo of the method's outputs, not an input).
 """
 
 from __future__ import annotations
@@ -24,6 +25,10 @@ from mos4d_bench.results import read_json, to_jsonable
 
 HARNESS = "mos4d_bench.runner"  # the env, scorer and loop every cell runs through
 IGNORED = ("dir", "role")  # where a cell's folder lives and its part in the claims do not change its numbers
+# Parameters that name a memo of the method's own outputs (mos4d's per-step logits, keyed inside by
+# the weights, window and sequence), not an input: its content grows as cells run and is absent in a
+# clone, so hashing it would make every cell sharing it stale whenever another cell writes to it.
+MEMOS = ("cache",)
 
 
 def _module(target: str | None) -> list[str]:
@@ -60,9 +65,10 @@ def cell_fingerprint(method: str, format: str, params: dict[str, Any]) -> dict[s
     roots = _module(available_methods().get(method)) + _module(available_datasets().get(format)) + [HARNESS]
     code = code_fingerprint(roots)["sha256"]
     # By content only: the same weights shipped with the package or left in a run folder are the same weights.
-    weights = sorted({file_sha256(f)[:16] for f in _paths(params, Path.is_file)})
+    inputs = {k: v for k, v in params.items() if k not in MEMOS}
+    weights = sorted({file_sha256(f)[:16] for f in _paths(inputs, Path.is_file)})
     identity: dict[str, Any] = {"code": code, "weights": weights}
-    folders = sorted({folder_sha256(f)[:16] for f in _paths(params, Path.is_dir)})
+    folders = sorted({folder_sha256(f)[:16] for f in _paths(inputs, Path.is_dir)})
     if folders:  # only cells reading a folder (imported predictions) carry the key: other digests stay as they were
         identity["folders"] = folders
     digest = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()
