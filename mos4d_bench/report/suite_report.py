@@ -178,7 +178,8 @@ def write_suite_report(suite: dict[str, Any], board: pd.DataFrame, out: Path, ru
     report = check_report(suite)
     stem = Path(suite["path"]).stem
     out.mkdir(parents=True, exist_ok=True)
-    board = with_params(board)
+    swept = report.get("sweep") or {}
+    board = with_params(board, settings=[swept["x"], *swept.get("series", [])] if swept else [])
     columns = list(report["columns"])
     columns += [] if "commit" in columns else ["commit"]  # every row says which code produced it
     if compare_board is not None and report.get("compare"):

@@ -96,10 +96,14 @@ def write_leaderboard(df: pd.DataFrame, out: str | Path, title: str | None = Non
     return csv_path, md_path
 
 
-def with_params(board: pd.DataFrame) -> pd.DataFrame:
-    """The board with each cell's parameters as ``param.KEY`` columns."""
+def with_params(board: pd.DataFrame, settings: list[str] = ()) -> pd.DataFrame:
+    """The board with each cell's parameters as ``param.KEY`` columns; for the keys in ``settings``,
+    a cell that does not set one gets the value it ran at (its ``settings`` column: e.g. the window
+    N and dt that mos4d reads from its weights), so a sweep over models can be grouped by them."""
     board = board.copy()
     params = [json.loads(p) if isinstance(p, str) and p else {} for p in board.get("params", [])]
+    ran = [json.loads(s) if isinstance(s, str) and s else {} for s in board.get("settings", [None] * len(board))]
+    params = [{**{k: r[k] for k in settings if k in r}, **p} for p, r in zip(params, ran)]
     for key in sorted({k for p in params for k in p}):
         board[f"param.{key}"] = [p.get(key) for p in params]
     return board

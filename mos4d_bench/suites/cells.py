@@ -161,7 +161,12 @@ def cell_row(cell: dict[str, Any]) -> dict[str, Any]:
         figures = {k: s.get(k) for k in keys}
         if figures["cpu_ms_mean"] is None:
             figures["cpu_ms_mean"] = sequences_cpu_mean(cell_dir)
-        return {**base, "oracle": s["method"]["oracle"], **imported, **figures,
+        # The numbers the method ran at, wherever they came from (mos4d's N and dt from its weights):
+        # what a sweep's lines are labelled by when the cell's own params do not name them.
+        settings = {k: v for k, v in (s["method"].get("params") or {}).items()
+                    if isinstance(v, (int, float)) and not isinstance(v, bool)}
+        return {**base, "settings": json.dumps(settings, sort_keys=True), "oracle": s["method"]["oracle"],
+                **imported, **figures,
                 **pose_columns(s.get("datasets") or [s.get("dataset")]), "status": state,
                 "error": error, "commit": commit[:10], "ran_fingerprint": ((s.get("cell") or {}).get("fingerprint")
                                                                           or {}).get("sha256")}

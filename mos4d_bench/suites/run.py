@@ -83,7 +83,8 @@ def run_suite(suite: str | Path | dict[str, Any], out: str | Path, data: str | P
     grid_bar_chart(board, out / "leaderboard.png", title=f"{title}: final IoU_MOS")
     sweep = (suite.get("report") or {}).get("sweep")
     if sweep:  # e.g. the prior sweep's figure: one line per window variant
-        sweep_plot(with_params(board), x=f"param.{sweep['x']}", y=sweep.get("y", "iou_final"),
+        swept = with_params(board, settings=[sweep["x"], *sweep.get("series", [])])
+        sweep_plot(swept, x=f"param.{sweep['x']}", y=sweep.get("y", "iou_final"),
                    series=[f"param.{k}" for k in sweep.get("series", [])], path=out / "sweep.png",
                    title=title, xlabel=sweep.get("xlabel"), ylabel=sweep.get("ylabel"))
     if logger is not None:
