@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -96,7 +97,7 @@ def write_leaderboard(df: pd.DataFrame, out: str | Path, title: str | None = Non
     return csv_path, md_path
 
 
-def with_params(board: pd.DataFrame, settings: list[str] = ()) -> pd.DataFrame:
+def with_params(board: pd.DataFrame, settings: Sequence[str] = ()) -> pd.DataFrame:
     """The board with each cell's parameters as ``param.KEY`` columns; for the keys in ``settings``,
     a cell that does not set one gets the value it ran at (its ``settings`` column: e.g. the window
     N and dt that mos4d reads from its weights), so a sweep over models can be grouped by them."""
