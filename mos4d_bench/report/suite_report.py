@@ -19,10 +19,10 @@ from mos4d_bench.report.published import comparison, published_lines, published_
 from mos4d_bench.results import read_json
 from mos4d_bench.sim.world import WORLD_VERSION
 from mos4d_bench.suites import suites_dir
-from mos4d_bench.suites.board import to_markdown, with_params
+from mos4d_bench.suites.board import draw_sweep, sweep_keys, to_markdown, with_params
 from mos4d_bench.suites.intervals import SuiteScans, bootstrap_of
 from mos4d_bench.suites.models import shown_path
-from mos4d_bench.viz.plots import grid_bar_chart, sweep_plot
+from mos4d_bench.viz.plots import grid_bar_chart
 
 REPORT_KEYS = {"title", "paper", "columns", "sweep", "compare", "leaderboard", "order", "claims", "split", "bootstrap",
                "published", "paired"}
@@ -178,8 +178,7 @@ def write_suite_report(suite: dict[str, Any], board: pd.DataFrame, out: Path, ru
     report = check_report(suite)
     stem = Path(suite["path"]).stem
     out.mkdir(parents=True, exist_ok=True)
-    swept = report.get("sweep") or {}
-    board = with_params(board, settings=[swept["x"], *swept.get("series", [])] if swept else [])
+    board = with_params(board, settings=sweep_keys(report.get("sweep")))  # the csv names what a sweep ran at
     columns = list(report["columns"])
     columns += [] if "commit" in columns else ["commit"]  # every row says which code produced it
     if compare_board is not None and report.get("compare"):
@@ -195,10 +194,7 @@ def write_suite_report(suite: dict[str, Any], board: pd.DataFrame, out: Path, ru
         bar = grid_bar_chart(board, out / f"{stem}.png", title=report["title"])
         figures += [bar] if bar else []
     if report.get("sweep"):
-        sweep = dict(report["sweep"])
-        figure = sweep_plot(board, x=f"param.{sweep['x']}", y=sweep.get("y", "iou_final"),
-                            series=[f"param.{s}" for s in sweep.get("series", [])], path=out / f"{stem}-sweep.png",
-                            title=report["title"], xlabel=sweep.get("xlabel", sweep["x"]), ylabel=sweep.get("ylabel"))
+        figure = draw_sweep(board, dict(report["sweep"]), out / f"{stem}-sweep.png", report["title"])
         figures += [figure] if figure else []
     failed = int((board.get("status") != "ok").sum()) if "status" in board else 0
     lines = [f"# {report['title']}", ""]

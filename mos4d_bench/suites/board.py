@@ -14,6 +14,8 @@ from typing import Any
 
 import pandas as pd
 
+from mos4d_bench.viz.plots import sweep_plot
+
 # Leaderboard columns, in order; missing ones are left out.
 LEADERBOARD_COLUMNS = [
     "rank", "cell", "method", "params", "oracle", "imported", "iou_final", "iou_final_lo", "iou_final_hi", "iou_online",
@@ -108,3 +110,16 @@ def with_params(board: pd.DataFrame, settings: Sequence[str] = ()) -> pd.DataFra
     for key in sorted({k for p in params for k in p}):
         board[f"param.{key}"] = [p.get(key) for p in params]
     return board
+
+
+def sweep_keys(sweep: dict[str, Any] | None) -> list[str]:
+    """The parameters a ``[report] sweep`` plots: its ``x`` and its ``series``."""
+    return [sweep["x"], *sweep.get("series", [])] if sweep else []
+
+
+def draw_sweep(board: pd.DataFrame, sweep: dict[str, Any], path: Path, title: str) -> Path | None:
+    """The figure of a ``[report] sweep`` (the paper's Fig. 4): ``y`` against ``x``, one line per
+    combination of ``series``, each cell at the settings it ran at where its params do not name them."""
+    return sweep_plot(with_params(board, settings=sweep_keys(sweep)), x=f"param.{sweep['x']}",
+                      y=sweep.get("y", "iou_final"), series=[f"param.{k}" for k in sweep.get("series", [])],
+                      path=path, title=title, xlabel=sweep.get("xlabel", sweep["x"]), ylabel=sweep.get("ylabel"))

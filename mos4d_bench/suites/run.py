@@ -12,11 +12,11 @@ from mos4d_bench.provenance import provenance
 from mos4d_bench.results import write_json
 from mos4d_bench.suites import cells as cells_mod
 from mos4d_bench.suites.backends import CellOps, make_backend
-from mos4d_bench.suites.board import leaderboard, with_params, write_leaderboard
+from mos4d_bench.suites.board import draw_sweep, leaderboard, write_leaderboard
 from mos4d_bench.suites.files import check_suite, choose_cells, chosen_models, expand_cells, load_suite
 from mos4d_bench.suites.intervals import add_intervals, suite_scans
 from mos4d_bench.suites.models import train_missing as train_models
-from mos4d_bench.viz.plots import grid_bar_chart, sweep_plot
+from mos4d_bench.viz.plots import grid_bar_chart
 
 
 def cell_ops() -> CellOps:
@@ -83,10 +83,7 @@ def run_suite(suite: str | Path | dict[str, Any], out: str | Path, data: str | P
     grid_bar_chart(board, out / "leaderboard.png", title=f"{title}: final IoU_MOS")
     sweep = (suite.get("report") or {}).get("sweep")
     if sweep:  # e.g. the prior sweep's figure: one line per window variant
-        swept = with_params(board, settings=[sweep["x"], *sweep.get("series", [])])
-        sweep_plot(swept, x=f"param.{sweep['x']}", y=sweep.get("y", "iou_final"),
-                   series=[f"param.{k}" for k in sweep.get("series", [])], path=out / "sweep.png",
-                   title=title, xlabel=sweep.get("xlabel"), ylabel=sweep.get("ylabel"))
+        draw_sweep(board, sweep, out / "sweep.png", title)
     if logger is not None:
         ok = board[board["status"] == "ok"]
         logger.log_grid(list(ok["cell"]), [float(v) for v in ok["iou_final"]])
