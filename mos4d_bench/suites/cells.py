@@ -25,7 +25,7 @@ from mos4d_bench.results import aggregate, read_json, write_json
 from mos4d_bench.runner import run
 from mos4d_bench.scoring.submission import write_submission_zip
 from mos4d_bench.suites.files import sequence_frames, slug
-from mos4d_bench.suites.identity import cell_state, same_config
+from mos4d_bench.suites.identity import cell_state, method_params, same_config
 from mos4d_bench.suites.models import missing_models
 
 
@@ -69,7 +69,7 @@ def run_sequence(cell: dict[str, Any], name: str, method: Any = None, logger: An
     check_models(cell)
     ds, ev = cell["dataset"], cell["evaluation"]
     max_range = float("inf") if ev.get("max_range") is None else ev["max_range"]
-    method = method if method is not None else make_method(cell["method"], **cell["params"])
+    method = method if method is not None else make_method(cell["method"], **method_params(cell))
     seq = open_sequence(ds["root"], name, format=ds["format"], frames=sequence_frames(ds, name),
                         poses=ds.get("poses") or "file", **ds.get("options", {}))
     run_logger = logger.for_run(f"{cell['id']}/{name}") if logger is not None else None
@@ -114,7 +114,7 @@ def run_cell(cell: dict[str, Any], logger: Any = None, force: bool = False) -> P
         return Path(cell["dir"]) / "summary.json"
     try:
         check_models(cell)
-        method = make_method(cell["method"], **cell["params"])
+        method = make_method(cell["method"], **method_params(cell))
         for name in cell["dataset"]["sequences"]:
             run_sequence(cell, name, method=method, logger=logger, force=force)
         return finish_cell(cell)

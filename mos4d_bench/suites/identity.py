@@ -6,7 +6,8 @@ commit it ran at) when gathered without running. The fingerprint hashes the meth
 sources, the reader's and the harness's (:mod:`mos4d_bench.fingerprint`: imports followed
 transitively, docstrings and comments ignored), the weights files in its parameters and the
 content of the folders they name (an imported prediction folder), except a ``cache`` folder
-(:data:`MEMOS`: a memo of the method's outputs, not an input).
+(:data:`MEMOS`: a memo of the method's outputs, not an input; :func:`method_params` gives each
+code fingerprint its own part of it).
 """
 
 from __future__ import annotations
@@ -73,6 +74,21 @@ def cell_fingerprint(method: str, format: str, params: dict[str, Any]) -> dict[s
         identity["folders"] = folders
     digest = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()
     return {"sha256": digest[:16], "code": code[:16], "weights": weights, **({"folders": folders} if folders else {})}
+
+
+def method_params(cell: dict[str, Any]) -> dict[str, Any]:
+    """A cell's parameters as its method receives them: a memo folder gets a subfolder per code fingerprint.
+
+    The method keys its memo by weights, window and sequence, not by its own code, so without
+    this a re-run after a change to the engine or the network would be served the outputs the
+    old code computed and record them under the new code's fingerprint.
+    """
+    params = dict(cell["params"])
+    code = (cell.get("fingerprint") or {}).get("code")
+    for key in MEMOS:
+        if params.get(key) and code:
+            params[key] = str(Path(params[key]) / f"code-{code}")
+    return params
 
 
 def _key(cell: dict[str, Any], ignore: tuple[str, ...]) -> str:

@@ -1,6 +1,14 @@
-"""A cell's fingerprint: inputs named by its parameters count, a method's own output cache does not."""
+"""A cell's fingerprint: inputs named by its parameters count, a method's own output cache does not
+(but each code fingerprint memoises into its own part of it)."""
 
-from mos4d_bench.suites.identity import cell_fingerprint
+import json
+from pathlib import Path
+
+import pytest
+
+import mos4d_bench.method
+from mos4d_bench.suites import cells
+from mos4d_bench.suites.identity import cell_fingerprint, method_params
 
 
 def test_a_cache_folder_is_a_memo_but_a_prediction_folder_is_an_input(tmp_path):
@@ -22,3 +30,30 @@ def test_a_cache_folder_is_a_memo_but_a_prediction_folder_is_an_input(tmp_path):
     (pred / "000000.label").write_bytes(b"\x01" * 8)  # a rewritten prediction file is new input
     after = cell_fingerprint("predictions", "semantickitti", {"dir": str(pred)})
     assert before["folders"] != after["folders"] and before["sha256"] != after["sha256"]
+
+
+def test_a_memo_is_kept_apart_per_code_fingerprint(tmp_path, monkeypatch):
+    cache = str(tmp_path / "mos4d-logits")
+    cell = {"id": "c", "dir": str(tmp_path / "c"), "method": "mos4d", "params": {"strategy": "bayes", "cache": cache},
+            "dataset": {"sequences": ["00"]}, "evaluation": {"min_range": 0, "max_range": None},
+            "fingerprint": {"code": "aaaa"}}
+    changed = {**cell, "fingerprint": {"code": "bbbb"}}  # the engine or the network edited since
+    old, new = method_params(cell)["cache"], method_params(changed)["cache"]
+    # New code never reads what old code memoised; the cell's config (its identity) is unchanged.
+    assert old != new and Path(old).parent == Path(new).parent == Path(cache)
+    assert method_params(cell)["strategy"] == "bayes" and cell["params"]["cache"] == cache
+
+    received = []
+
+    def make_method(name, **params):
+        received.append(params)
+        raise RuntimeError("stop here")
+
+    monkeypatch.setattr(mos4d_bench.method, "make_method", make_method)
+    monkeypatch.setattr(cells, "make_method", make_method)
+    error = cells.run_cell(cell)  # the path every suite backend runs a cell through
+    assert received == [{"strategy": "bayes", "cache": old}]
+    assert "stop here" in json.loads(error.read_text())["error"]
+    with pytest.raises(RuntimeError, match="stop here"):
+        cells.run_sequence(changed, "00")
+    assert received[-1]["cache"] == new
