@@ -261,7 +261,19 @@ def resolve_init(init: str | Path) -> Path:
 
 
 def init_record(path: Path | None) -> dict[str, str] | None:
-    """Which weights a fine-tuned model started from (path and sha256), for its model card."""
+    """Which weights a fine-tuned model started from (path and sha256), for its model card.
+
+    The path is one another machine can use: a shipped file by its name (what ``init=``
+    accepts), a file under the working directory relative to it; the sha256 says which.
+    """
+    from mos4d_bench.methods.mos4d.method import WEIGHTS_DIR
+
     if path is None:
         return None
-    return {"path": str(path), "sha256": file_sha256(path)}
+    path = Path(path).resolve()
+    shown = str(path)
+    if path.parent == WEIGHTS_DIR.resolve():
+        shown = path.name
+    elif path.is_relative_to(Path.cwd().resolve()):
+        shown = path.relative_to(Path.cwd().resolve()).as_posix()
+    return {"path": shown, "sha256": file_sha256(path)}

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from mos4d_bench.methods.mos4d.train import window_sample
+from mos4d_bench.methods.mos4d.method import WEIGHTS_DIR
+from mos4d_bench.methods.mos4d.train import init_record, resolve_init, window_sample
 from mos4d_bench.testing import write_toy_sequence
 from mos4d_bench.training import TrainConfig, trainer
 
@@ -68,13 +69,18 @@ def test_same_seed_same_weights_and_resume_continues(toy_root, tmp_path):
     assert len((tmp_path / "b" / "curves.csv").read_text().splitlines()) == 4
 
 
-def test_init_starts_from_given_weights(toy_root, tmp_path):
+def test_init_starts_from_given_weights(toy_root, tmp_path, monkeypatch):
     run(toy_root, tmp_path / "src", epochs=1)
     src = tmp_path / "src" / "best.pt"
     # lr 0: fine-tuning cannot move the weights, so they must be the init's exactly (batch-norm
     # running statistics still follow the data, so they are left out).
     card = run(toy_root, tmp_path / "ft", epochs=1, init=str(src), lr=0.0, weight_decay=0.0)
-    assert card["init"]["path"] == str(src.resolve()) and len(card["init"]["sha256"]) == 64
+    # The card names the init so that another machine can use it: no absolute path of this one.
+    assert card["init"]["path"] == str(src.resolve()) and len(card["init"]["sha256"]) == 64  # outside cwd
+    monkeypatch.chdir(tmp_path)
+    assert init_record(src)["path"] == "src/best.pt"
+    shipped = WEIGHTS_DIR / "mos4d_urban.pt"
+    assert init_record(shipped)["path"] == "mos4d_urban.pt" and resolve_init("mos4d_urban.pt") == shipped.resolve()
     got, want = weights(tmp_path / "ft"), weights(tmp_path / "src")
     learned = [k for k in want if "running" not in k and "num_batches" not in k]
     assert learned and all(torch.equal(got[k], want[k]) for k in learned)
