@@ -16,11 +16,14 @@ says it serves a claim (``[report] claims = [...]``) and is on a test split
   keeps; a method's ``baseline:transfer`` / ``baseline:target`` pair, likewise.
 - ``receding-horizon``: ``proposed`` (the Bayes filter at the prior chosen on validation)
   against every ``baseline`` (online, newest prediction, non-overlapping windows), with
-  ``proposed:paper-prior`` (the paper's p0) beside it; ``sweep`` cells for the best prior.
+  ``proposed:paper-prior`` (the paper's p0) beside it; ``sweep`` cells for the best prior: with
+  ``[report] chosen_on = "VALIDATION-SUITE"``, per window variant the prior chosen there, its IoU
+  on test and the paired difference to the test's best prior (information, not the verdict).
 """
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -185,11 +188,57 @@ def claim_receding_bayes(ev: Evidence) -> dict[str, Any]:
         text += f"; at the paper's prior: {_iou_text(ev.scans.get(stem), paper.iloc[0])}, " + "; ".join(paper_texts)
     for other in ev.serving("receding-horizon"):
         sweep = _role(_ok(ev.boards[other]), "sweep")
-        if not sweep.empty:
+        report = ev.suites[other].get("report") or {}
+        if not sweep.empty and report.get("chosen_on") in ev.boards:
+            text += "; " + _prior_choice(ev, other)
+        elif not sweep.empty:
             best = sweep.loc[sweep["iou_final"].idxmax()]
-            split = (ev.suites[other].get("report") or {}).get("split", "?")
-            text += f"; best prior in {other} ({split}): {_iou_text(ev.scans.get(other), best)}"
+            text += f"; best prior in {other} ({report.get('split', '?')}): {_iou_text(ev.scans.get(other), best)}"
     return {"verdict": result, "numbers": text, "source": stem}
+
+
+def _variants(rows: pd.DataFrame, x: str) -> dict[str, pd.DataFrame]:
+    """A sweep's cells by the settings they ran at other than ``x`` (one window variant each), with
+    ``x``'s value as a column ``swept``."""
+    rows = rows.copy()
+    ran = [json.loads(v) if isinstance(v, str) and v else {} for v in rows.get("settings", [None] * len(rows))]
+    rows["swept"] = [r.get(x, row.get(f"param.{x}")) for r, (_, row) in zip(ran, rows.iterrows())]
+    rows["variant"] = [json.dumps({k: v for k, v in r.items() if k != x}, sort_keys=True) for r in ran]
+    return dict(list(rows.groupby("variant", sort=False)))
+
+
+def _prior_choice(ev: Evidence, stem: str) -> str:
+    """Per window variant of a test sweep, the prior its validation sweep (``[report] chosen_on``)
+    chose, that prior's IoU on test, and the test's own best prior with the paired difference:
+    what choosing on validation costs on held-out scans."""
+    report = ev.suites[stem].get("report") or {}
+    x, chosen_on, scans = (report.get("sweep") or {}).get("x", "prior"), report["chosen_on"], ev.scans.get(stem)
+    validation = _variants(_role(_ok(ev.boards[chosen_on]), "sweep"), x)
+    tested = _variants(_role(_ok(ev.boards[stem]), "sweep"), x)
+    texts = []
+    for key, rows in sorted(tested.items(), key=lambda kv: kv[1]["cell"].min()):  # by cell name
+        best = rows.loc[rows["iou_final"].idxmax()]
+        name = str(best["cell"]).removesuffix(f"_{x}={best['swept']}")
+        if key not in validation:
+            texts.append(f"{name}: not in {chosen_on}; best on test {x} {best['swept']} {best['iou_final']:.4f}")
+            continue
+        val = validation[key]
+        pick = val.loc[val["iou_final"].idxmax()]["swept"]
+        chosen = rows[rows["swept"] == pick]
+        if chosen.empty:
+            texts.append(f"{name}: {x} {pick} chosen, not run on test")
+            continue
+        mine = chosen.iloc[0]
+        line = f"{name}: {x} {pick} chosen, {_iou_text(scans, mine).removeprefix(str(mine['cell']) + ' ')} on test"
+        if best["cell"] == mine["cell"]:
+            texts.append(line + ", the test's best too")
+        elif scans is not None and best["cell"] in scans.counts and mine["cell"] in scans.counts:
+            gain = _fmt(*scans.difference(best["cell"], mine["cell"]))
+            texts.append(line + f"; best on test {x} {best['swept']}: {gain}")
+        else:
+            texts.append(line + f"; best on test {x} {best['swept']} {best['iou_final']:.4f} (no per-scan counts)")
+    head = f"Fig. 4 on test ({stem}), the prior chosen on validation ({chosen_on}) per window variant: "
+    return head + "; ".join(texts)
 
 
 CLAIMS = {

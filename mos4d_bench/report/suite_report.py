@@ -25,7 +25,7 @@ from mos4d_bench.suites.models import shown_path
 from mos4d_bench.viz.plots import grid_bar_chart
 
 REPORT_KEYS = {"title", "paper", "columns", "sweep", "compare", "leaderboard", "order", "claims", "split", "bootstrap",
-               "published", "paired"}
+               "published", "paired", "chosen_on"}
 DEFAULT_COLUMNS = ["rank", "cell", "iou_final", "iou_online", "precision", "recall", "latency_ms_p50", "hz", "status"]
 
 
