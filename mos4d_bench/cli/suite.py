@@ -116,6 +116,8 @@ def suite_command(
     finally:
         logger.close()
     Console().print(leaderboard_table(board, f"{loaded['name']} v{loaded['version']} -> {out / 'leaderboard.md'}"))
-    failed = int((board["status"] == "failed").sum())
+    failed, waiting = int((board["status"] == "failed").sum()), int((board["status"] == "not run").sum())
     if failed:
         Console(stderr=True).print(f"[red]{failed} cell(s) failed; tracebacks in their error.json[/red]")
+    if waiting:  # outside --cells (another process's part), or interrupted: a later run resumes them
+        Console(stderr=True).print(f"{waiting} cell(s) not run yet")

@@ -210,8 +210,8 @@ def write_suite_report(suite: dict[str, Any], board: pd.DataFrame, out: Path, ru
         lines.append(f"- split: {suite['report']['split']}")
     lines += [f"- regenerate: `mos4d-bench leaderboard --suites {suite_ref(suite, short=True)}`", ""]
     if failed:
-        lines += [f"**{failed} cell(s) failed or stale** (the error column says why: e.g. weights not trained yet, "
-                  "or the code changed since the cell ran).", ""]
+        lines += [f"**{failed} cell(s) failed, stale or not run** (the error column says why: e.g. weights not "
+                  "trained yet, or the code changed since the cell ran).", ""]
         columns += [] if "error" in columns else ["error"]
     shown = with_interval_text(board, columns)
     if "method" not in columns:  # to_markdown marks oracles and imported rows in the method column

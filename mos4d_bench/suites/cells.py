@@ -178,5 +178,7 @@ def cell_row(cell: dict[str, Any]) -> dict[str, Any]:
     missing = missing_models(cell)
     if missing:  # a declared state, not a failure: the row names the command that makes its weights
         return {**base, "oracle": oracle, "imported": imported, "status": "needs training", "error": "; ".join(missing)}
-    error = read_json(cell_dir / "error.json")["error"] if (cell_dir / "error.json").is_file() else "not run"
+    if state != "failed":  # e.g. another process's part of the suite (--cells), or interrupted: nothing failed
+        return {**base, "oracle": oracle, "imported": imported, "status": "not run", "error": None}
+    error = read_json(cell_dir / "error.json")["error"]
     return {**base, "oracle": oracle, "imported": imported, "status": "failed", "error": error}

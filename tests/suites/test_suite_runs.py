@@ -149,3 +149,11 @@ def test_shipped_smoke_suite_runs_on_a_given_root(tmp_path):
     root = write_toy_sequence(tmp_path / "data", n_scans=4, n_points=200)
     board = run_suite(suites_dir() / "smoke-v1.toml", tmp_path / "out", data=root)
     assert (board["status"] == "ok").all() and board.loc[0, "cell"] == "oracle"
+
+
+def test_cells_outside_a_part_are_not_run_not_failed(suite_file, tmp_path):
+    # Processes sharing --out each run a part (--cells): the others' cells are waiting, not failed.
+    board = run_suite(suite_file, tmp_path / "out", only=["oracle", "bad-p"]).set_index("cell")
+    assert board.loc["oracle", "status"] == "ok" and board.loc["bad-p", "status"] == "failed"
+    assert board.loc["random_p=0.1", "status"] == "not run" and not isinstance(board.loc["random_p=0.1", "error"], str)
+    assert not (tmp_path / "out" / "random_p=0.1").exists()
