@@ -31,6 +31,7 @@ from typing import Any
 import pandas as pd
 
 from mos4d_bench.scoring.bootstrap import verdict
+from mos4d_bench.suites.board import ran_settings
 from mos4d_bench.suites.intervals import SuiteScans
 
 
@@ -77,11 +78,15 @@ def _fmt(point: float, lo: float, hi: float) -> str:
     return f"{point:+.4f} [{lo:+.4f}, {hi:+.4f}]"
 
 
-def _iou_text(scans: SuiteScans | None, row: pd.Series) -> str:
+def _iou_value(scans: SuiteScans | None, row: pd.Series) -> str:
     if scans is not None and row["cell"] in scans.counts:
         point, lo, hi = scans.interval(row["cell"])
-        return f"{row['cell']} {point:.4f} [{lo:.4f}, {hi:.4f}]"
-    return f"{row['cell']} {row['iou_final']:.4f}"
+        return f"{point:.4f} [{lo:.4f}, {hi:.4f}]"
+    return f"{row['iou_final']:.4f}"
+
+
+def _iou_text(scans: SuiteScans | None, row: pd.Series) -> str:
+    return f"{row['cell']} {_iou_value(scans, row)}"
 
 
 def _against(ev: Evidence, stem: str, mine: pd.Series, rivals: pd.DataFrame) -> tuple[str, list[str]]:
@@ -201,7 +206,7 @@ def _variants(rows: pd.DataFrame, x: str) -> dict[str, pd.DataFrame]:
     """A sweep's cells by the settings they ran at other than ``x`` (one window variant each), with
     ``x``'s value as a column ``swept``."""
     rows = rows.copy()
-    ran = [json.loads(v) if isinstance(v, str) and v else {} for v in rows.get("settings", [None] * len(rows))]
+    ran = ran_settings(rows)
     rows["swept"] = [r.get(x, row.get(f"param.{x}")) for r, (_, row) in zip(ran, rows.iterrows())]
     rows["variant"] = [json.dumps({k: v for k, v in r.items() if k != x}, sort_keys=True) for r in ran]
     return dict(list(rows.groupby("variant", sort=False)))
@@ -229,7 +234,7 @@ def _prior_choice(ev: Evidence, stem: str) -> str:
             texts.append(f"{name}: {x} {pick} chosen, not run on test")
             continue
         mine = chosen.iloc[0]
-        line = f"{name}: {x} {pick} chosen, {_iou_text(scans, mine).removeprefix(str(mine['cell']) + ' ')} on test"
+        line = f"{name}: {x} {pick} chosen, {_iou_value(scans, mine)} on test"
         if best["cell"] == mine["cell"]:
             texts.append(line + ", the test's best too")
         elif scans is not None and best["cell"] in scans.counts and mine["cell"] in scans.counts:

@@ -105,11 +105,15 @@ def with_params(board: pd.DataFrame, settings: Sequence[str] = ()) -> pd.DataFra
     N and dt that mos4d reads from its weights), so a sweep over models can be grouped by them."""
     board = board.copy()
     params = [json.loads(p) if isinstance(p, str) and p else {} for p in board.get("params", [])]
-    ran = [json.loads(s) if isinstance(s, str) and s else {} for s in board.get("settings", [None] * len(board))]
-    params = [{**{k: r[k] for k in settings if k in r}, **p} for p, r in zip(params, ran)]
+    params = [{**{k: r[k] for k in settings if k in r}, **p} for p, r in zip(params, ran_settings(board))]
     for key in sorted({k for p in params for k in p}):
         board[f"param.{key}"] = [p.get(key) for p in params]
     return board
+
+
+def ran_settings(board: pd.DataFrame) -> list[dict[str, Any]]:
+    """Each row's ``settings`` column (the numeric settings its cell ran at) as a dict; ``{}`` where absent."""
+    return [json.loads(s) if isinstance(s, str) and s else {} for s in board.get("settings", [None] * len(board))]
 
 
 def sweep_keys(sweep: dict[str, Any] | None) -> list[str]:
