@@ -12,6 +12,11 @@ Parameters (``--param key=value``): ``n_residuals`` (8), ``widths`` ("16-16-32-6
 ``dropout`` (0.1), ``crop`` (512 columns), ``batch`` (4), ``lr`` (1e-3), ``weight_decay``
 (1e-4), ``pos_weight`` ("auto" or a number), ``stride`` (1: every scan), ``val_stride`` (4), ``threads`` (1),
 ``save_every`` (50 steps), ``budget_s`` (stop this sitting after so many seconds, resumable),
+``init`` (none: a weights file to start from, a path or a shipped file's name such as
+``lmnet_urban.pt``; its network and inputs must match, and its normalisation is kept, since the
+weights were trained on it), ``plateau`` (none: a fraction f, the run is finished once no validation
+IoU of the last f of its epochs beat the best before them, after at least ``min_epochs`` (10)),
+``lr_drop`` (none: an epoch count E, from epoch E + 1 on the learning rate is a tenth of ``lr``),
 ``point_eval`` (true: point IoU with kNN of the best weights at
 the end), ``H``/``W``/``fov_up``/``fov_down`` (default: the data's sensor profile), ``convention``
 (``lmnet``: the release's projection and residual images, see ``projection.py``; ``v1``: the inputs
@@ -21,6 +26,7 @@ are stored with the weights, and the method takes them from there.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -28,23 +34,26 @@ import torch
 import torch.nn.functional as F
 
 from mos4d_bench.baselines.lmnet.data import cache_key, cache_sequence, load_batch, normalisation
-from mos4d_bench.baselines.lmnet.method import LMNetMethod, build_network
+from mos4d_bench.baselines.lmnet.method import WEIGHTS_DIR, LMNetMethod, build_network
 from mos4d_bench.baselines.lmnet.network import SALSANEXT_PARAMETERS, parameter_count
 from mos4d_bench.baselines.lmnet.projection import RangeProjection
+from mos4d_bench.baselines.lmnet.residuals import Normalisation
 from mos4d_bench.datasets.poses import describe
 from mos4d_bench.method import SequenceInfo
 from mos4d_bench.progress import track
 from mos4d_bench.scoring.confusion import Confusion
 from mos4d_bench.seeding import seed_everything
-from mos4d_bench.training import Checkpointer, CurveLog, History, TrainConfig, hardware, write_model_card
+from mos4d_bench.training import Checkpointer, CurveLog, History, TrainConfig, hardware, warmstart, write_model_card
 from mos4d_bench.training.card import data_record
 from mos4d_bench.training.sittings import Progress, Validation, run_epochs
+from mos4d_bench.weights import load_checkpoint_file, plain
 
 DEFAULTS: dict[str, Any] = {
     "n_residuals": 8, "widths": "16-16-32-64-64", "dropout": 0.1, "crop": 512, "batch": 4, "lr": 1e-3,
     "weight_decay": 1e-4, "pos_weight": "auto", "stride": 1, "val_stride": 4, "threads": 1, "save_every": 50,
     "point_eval": True, "budget_s": None, "H": None, "W": None, "fov_up": None, "fov_down": None,
-    "min_range": 2.0, "max_range": 50.0, "convention": "lmnet",
+    "min_range": 2.0, "max_range": 50.0, "convention": "lmnet", "init": None, "plateau": None, "min_epochs": 10,
+    "lr_drop": None,
 }
 DEFAULT_EPOCHS = 10
 
@@ -120,6 +129,19 @@ def point_validation(bundle: dict[str, Any], config: TrainConfig, stride: int = 
     return counts.iou
 
 
+def warm_start(model: torch.nn.Module, path: Path, net_config: dict[str, Any]) -> Normalisation:
+    """Load ``path``'s weights into ``model``; returns the normalisation they were trained with."""
+    bundle, _ = load_checkpoint_file(path)
+    theirs = plain(bundle.get("config") or {})
+    differ = sorted(k for k in ("n_residuals", "widths", "convention", "H", "W") if k in theirs
+                    and list(np.atleast_1d(theirs[k])) != list(np.atleast_1d(net_config[k])))
+    if differ:
+        raise ValueError(f"init: {path} was trained with other {', '.join(differ)} than this run "
+                         f"({', '.join(f'{k}={theirs[k]}' for k in differ)})")
+    model.load_state_dict({k: v.float() for k, v in bundle["state_dict"].items()})
+    return Normalisation.from_dict(plain(bundle["norm"]))
+
+
 def train(config: TrainConfig) -> dict[str, Any]:
     """Train lmnet; returns the model card."""
     opts = options(config.params)
@@ -152,13 +174,16 @@ def train(config: TrainConfig) -> dict[str, Any]:
     net_config = {**geometry, "n_residuals": n_res, "widths": opts["widths"], "dropout": float(opts["dropout"]),
                   "min_range": ranges[0], "max_range": ranges[1], "convention": opts["convention"]}
     model = build_network(net_config)
+    init = warmstart.resolve_init(opts["init"], WEIGHTS_DIR) if opts["init"] else None
+    if init is not None and not config.resume:  # a resumed run already holds its (fine-tuned) weights
+        norm = warm_start(model, init, net_config)
     optimizer = torch.optim.Adam(model.parameters(), lr=float(opts["lr"]), weight_decay=float(opts["weight_decay"]))
     ckpt = Checkpointer(out)
     state = ckpt.load_last(model, optimizer) if config.resume else None
     progress = Progress.of(state, "best_iou")
     history = History.of(state)
     history.begin(config.command(), data_record(config, train_seqs + val_seqs), progress.global_step,
-                  plain_options(opts))
+                  plain_options(opts) | {"init": warmstart.init_record(init, WEIGHTS_DIR)})
     items = [(c, i) for c, cache_ in enumerate(train_caches) for i in range(len(cache_))]
     batch, pos_weight = int(opts["batch"]), class_weight(train_caches, opts["pos_weight"])
 
@@ -179,12 +204,20 @@ def train(config: TrainConfig) -> dict[str, Any]:
                         "meta": {"epoch": epoch, "val_iou_pixels": val.score, "command": config.command()},
                         "history": history.records()})
 
+    curves = CurveLog(out, resume=state is not None)
+
+    def flat() -> bool:
+        return warmstart.has_plateaued([r["val_iou"] for r in curves.rows], opts["plateau"], int(opts["min_epochs"]))
+
     progress, train_time = run_epochs(
         name="lmnet", score_name="val IoU (pixels)", epochs=epochs, n_items=len(items), batch=batch, seed=config.seed,
         budget_s=opts["budget_s"], save_every=int(opts["save_every"]), model=model, optimizer=optimizer, ckpt=ckpt,
-        history=history, curves=CurveLog(out, resume=state is not None), progress=progress,
-        best_key="best_iou", step=step, validate=validate, save_best=save_best)
+        history=history, curves=curves, progress=progress, best_key="best_iou", step=step, validate=validate,
+        save_best=save_best, flat=flat,
+        lr_at=lambda epoch: warmstart.learning_rate(opts["lr"], opts["lr_drop"], epoch))
     epoch, global_step, best_iou, best_epoch = progress.epoch, progress.global_step, progress.best, progress.best_epoch
+    if progress.flat:  # the curve flattened before the epochs ran out: this run is finished
+        epochs = epoch
     if epoch < epochs:
         return {"finished": False, "epoch": epoch, "global_step": global_step, "val_iou_pixels": best_iou,
                 "training_time_s": round(train_time, 1)}
@@ -197,6 +230,8 @@ def train(config: TrainConfig) -> dict[str, Any]:
                  "val": ",".join(config.val), "sensor": sensor, "sim": train_seqs[0].provenance.get("meta")},
         "val_iou_points_knn": point_iou, "val_iou_pixels": best_iou, "best_epoch": best_epoch, "epochs": epochs,
         "steps": global_step, "training_time_s": round(train_time, 1), "hardware": hardware(),
+        "init": warmstart.init_record(init, WEIGHTS_DIR) if init else None,
+        "stopped": "validation curve flat" if progress.flat else None,
         "network": {"widths": "-".join(map(str, opts["widths"])), "parameters": parameter_count(model),
                     "salsanext_parameters": int(SALSANEXT_PARAMETERS), "input_channels": 5 + n_res},
         "input": {**geometry, "train_crop_columns": opts["crop"], "n_residuals": n_res, "valid_range_m": list(ranges),

@@ -23,7 +23,9 @@ priors ``0.25-0.35-0.5-0.65`` (after each sitting, p0 is chosen among these by t
 of ``best.pt`` through the harness on the first ``prior_scans`` (200) scans of each validation
 sequence, 0-50 m; ``none`` skips it and the paper's 0.25 applies), plateau none (a fraction f:
 the run is finished once no validation IoU of the last f of its epochs beat the best before them,
-after at least min_epochs 10: the curve has flattened).
+after at least min_epochs 10: the curve has flattened), lr_drop none (an epoch count E: from epoch
+E + 1 on the learning rate is a tenth of ``lr``, a step decay in one sitting; a resumed run keeps
+the schedule, since it follows the epoch).
 
 ``best.pt`` and ``last.pt`` carry the run's history: every sitting's exact command, data, steps
 and wall time, from which the model card is written. ``best.pt`` carries ``settings``: what the
@@ -47,17 +49,16 @@ from mos4d_bench.methods.mos4d.loader import ScanCache, augment, prefetch, windo
 from mos4d_bench.methods.mos4d.method import moving_logit
 from mos4d_bench.methods.mos4d.network import MinkUNet14, forward_points, load_checkpoint
 from mos4d_bench.progress import track
-from mos4d_bench.provenance import file_sha256
 from mos4d_bench.scoring.confusion import Confusion
 from mos4d_bench.seeding import seed_everything
-from mos4d_bench.training import Checkpointer, CurveLog, History, TrainConfig, hardware, write_model_card
+from mos4d_bench.training import Checkpointer, CurveLog, History, TrainConfig, hardware, warmstart, write_model_card
 from mos4d_bench.training.card import data_record
 
 DEFAULTS: dict[str, Any] = {
     "n_scans": 10, "dt": 0.1, "voxel_size": 0.1, "max_range": 50.0, "planes": "8-16-32-64-64-32-16-8", "init_dim": 8,
     "lr": 1e-4, "weight_decay": 1e-4, "samples_per_epoch": 200, "val_windows": 24, "budget_s": None, "threads": None,
     "pos_weight": 1.0, "init": None, "poses": True, "loss_scans": "all", "priors": "0.25-0.35-0.5-0.65",
-    "prior_scans": 200, "plateau": None, "min_epochs": 10,
+    "prior_scans": 200, "plateau": None, "min_epochs": 10, "lr_drop": None,
 }
 
 
@@ -127,6 +128,8 @@ def train(config: TrainConfig) -> dict[str, Any]:
 
     while epoch < epochs:
         model.train()
+        for group in optimizer.param_groups:  # the step decay follows the epoch, so a resumed run keeps it
+            group["lr"] = learning_rate(p, epoch)
         order = rng.permutation(len(train_ends))[: int(p["samples_per_epoch"])]
         losses = []
 
@@ -194,14 +197,14 @@ def train(config: TrainConfig) -> dict[str, Any]:
     return card
 
 
+def learning_rate(p: dict[str, Any], epoch: int) -> float:
+    """The learning rate of the epoch after ``epoch`` finished ones (``lr``, ``lr_drop``)."""
+    return warmstart.learning_rate(p["lr"], p.get("lr_drop"), epoch)
+
+
 def has_plateaued(rows: list[dict[str, float]], p: dict[str, Any]) -> bool:
-    """True when no validation IoU of the last ``plateau`` fraction of the epochs beat the best before them
-    (and at least ``min_epochs`` ran): the curve has flattened."""
-    if not p.get("plateau") or len(rows) < int(p["min_epochs"]):
-        return False
-    recent = max(1, int(round(len(rows) * float(p["plateau"]))))
-    before = max(r["val_iou"] for r in rows[:-recent])
-    return max(r["val_iou"] for r in rows[-recent:]) <= before
+    """True when the validation IoU has flattened (:func:`~mos4d_bench.training.warmstart.has_plateaued`)."""
+    return warmstart.has_plateaued([r["val_iou"] for r in rows], p.get("plateau"), int(p["min_epochs"]))
 
 
 @torch.no_grad()
@@ -252,28 +255,11 @@ def resolve_init(init: str | Path) -> Path:
     """The weights file named by ``init``: a path, or a file name in the shipped weights folder."""
     from mos4d_bench.methods.mos4d.method import WEIGHTS_DIR
 
-    path = Path(str(init)).expanduser()
-    if not path.is_file() and len(path.parts) == 1 and (WEIGHTS_DIR / path).is_file():
-        path = WEIGHTS_DIR / path
-    if not path.is_file():
-        raise FileNotFoundError(f"init: weights file {path} not found")
-    return path.resolve()
+    return warmstart.resolve_init(init, WEIGHTS_DIR)
 
 
 def init_record(path: Path | None) -> dict[str, str] | None:
-    """Which weights a fine-tuned model started from (path and sha256), for its model card.
-
-    The path is one another machine can use: a shipped file by its name (what ``init=``
-    accepts), a file under the working directory relative to it; the sha256 says which.
-    """
+    """Which weights a fine-tuned model started from (path and sha256), for its model card."""
     from mos4d_bench.methods.mos4d.method import WEIGHTS_DIR
 
-    if path is None:
-        return None
-    path = Path(path).resolve()
-    shown = str(path)
-    if path.parent == WEIGHTS_DIR.resolve():
-        shown = path.name
-    elif path.is_relative_to(Path.cwd().resolve()):
-        shown = path.relative_to(Path.cwd().resolve()).as_posix()
-    return {"path": shown, "sha256": file_sha256(path)}
+    return warmstart.init_record(path, WEIGHTS_DIR)

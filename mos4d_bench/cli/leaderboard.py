@@ -25,6 +25,10 @@ def leaderboard_command(
     check: bool = typer.Option(False, "--check",
                                help="Run nothing, write nothing: "
                                     "exit 1 when a committed table in OUT has a stale or missing cell."),
+    only_stale: bool = typer.Option(False, "--only-stale",
+                                    help="Run only the cells --check names (stale or missing); take every current "
+                                         "cell from OUT's committed table and per-scan counts instead of running it. "
+                                         "Without it every cell runs, which is what reproducing a table means."),
     data: Path | None = typer.Option(None, "--data", "-d", help="Override the suites' dataset root."),
     jobs: int = typer.Option(1, "--jobs", "-j", help="Cells run in parallel processes (local backend)."),
     backend: str = typer.Option("local", "--backend", help="local or ray."),
@@ -53,6 +57,7 @@ def leaderboard_command(
     chosen = backend if backend == "local" else make_backend(backend, address=address)
     options = {} if gather_only else {"jobs": jobs, "backend": chosen, "train_missing": train_missing}
     written = build(names, out=out, runs=runs, run=not gather_only, data=data, suites_folder=suites_dir, readme=readme,
-                    on_suite=lambda name: err.print(f"[cyan]suite {name}[/cyan]"), on_note=err.print, **options)
+                    only_stale=only_stale, on_suite=lambda name: err.print(f"[cyan]suite {name}[/cyan]"),
+                    on_note=err.print, **options)
     for path in written:
         typer.echo(str(path))

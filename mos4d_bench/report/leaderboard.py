@@ -42,6 +42,7 @@ from mos4d_bench.scoring.bootstrap import Bootstrap
 from mos4d_bench.suites import expand_cells, find_suite, load_suite, run_suite, suites_dir
 from mos4d_bench.suites.board import with_params
 from mos4d_bench.suites.intervals import SuiteScans, read_scans, suite_scans
+from mos4d_bench.suites.restore import restore_cells
 from mos4d_bench.suites.run import gather_suite
 
 SCANS_SUFFIX = ".scans.csv.gz"  # a suite's per-scan counts, committed beside its table
@@ -105,7 +106,8 @@ def write_index(entries: list[dict[str, Any]], out: Path) -> Path:
 def build(suites: list[str] | None = None, out: str | Path = "leaderboard", runs: str | Path = "runs/leaderboard",
           run: bool = True, data: str | Path | None = None, on_suite: Callable[[str], None] | None = None,
           suites_folder: str | Path | None = None, readme: str | Path | None = None,
-          on_note: Callable[[str], None] | None = None, **run_options: Any) -> list[Path]:
+          on_note: Callable[[str], None] | None = None, only_stale: bool = False,
+          **run_options: Any) -> list[Path]:
     """Run or gather every chosen suite, write its report, the claims and the index; returns the files written.
 
     ``suites`` are names or files; by default every suite in ``suites_folder`` (the repository's
@@ -114,6 +116,9 @@ def build(suites: list[str] | None = None, out: str | Path = "leaderboard", runs
     ``claims.md`` is judged again from their committed per-scan counts (``NAME.scans.csv.gz``, written
     by every build beside each table); a claim suite without them leaves ``claims.md`` as it was.
     ``readme``: a Markdown file whose tables copied from ``OUT`` are refreshed (:mod:`.readme`).
+    ``only_stale``: a cell with no folder in ``RUNS`` whose committed row is current is taken from
+    ``OUT`` instead of run (:mod:`mos4d_bench.suites.restore`), so only what ``--check`` names runs.
+    Off by default: a rebuild from a clone re-runs every cell, which is what reproducing a table means.
     """
     out, runs = Path(out), Path(runs)
     folder = Path(suites_folder) if suites_folder else None
@@ -127,6 +132,12 @@ def build(suites: list[str] | None = None, out: str | Path = "leaderboard", runs
         if stem not in boards:
             if on_suite:
                 on_suite(stem)
+            # Cells whose committed rows are current are taken back, not run again: only what changed runs.
+            restored = restore_cells(suite, runs / stem, out / f"{stem}.csv", out / f"{stem}{SCANS_SUFFIX}",
+                                     data) if only_stale else []
+            if restored and on_note:
+                on_note(f"{runs / stem}: {len(restored)} cell(s) taken from the committed {out / stem}.csv "
+                        "(same code, weights and parameters), not run again")
             boards[stem], shown[stem] = gather(suite, runs, run=run, data=data, **run_options), suite
         return boards[stem]
 

@@ -27,6 +27,7 @@ from mos4d_bench.scoring.submission import write_submission_zip
 from mos4d_bench.suites.files import sequence_frames, slug
 from mos4d_bench.suites.identity import cell_state, method_params, same_config
 from mos4d_bench.suites.models import missing_models
+from mos4d_bench.suites.restore import RESTORED_COUNTS
 
 
 def cell_finished(cell: dict[str, Any]) -> bool:
@@ -98,6 +99,7 @@ def finish_cell(cell: dict[str, Any]) -> Path:
         total["submission_zip"] = str(write_submission_zip(cell_dir, folders, description))
     write_json(cell_dir / "summary.json", total)
     (cell_dir / "error.json").unlink(missing_ok=True)
+    (cell_dir / RESTORED_COUNTS).unlink(missing_ok=True)  # a restored cell run again: its own counts now
     return cell_dir / "summary.json"
 
 
@@ -152,6 +154,11 @@ def cell_row(cell: dict[str, Any]) -> dict[str, Any]:
             "role": cell.get("role"), "fingerprint": (cell.get("fingerprint") or {}).get("sha256")}
     cell_dir = Path(cell["dir"])
     state, s = cell_state(cell)
+    if s is not None and s.get("restored"):  # taken back from a committed table (mos4d_bench.suites.restore)
+        commit = s["restored"].get("commit") or "unknown"
+        error = None if state == "ok" else f"stale: code or weights changed since it ran (commit {commit[:10]})"
+        return {**base, **s["restored"]["figures"], "status": state, "error": error,
+                "ran_fingerprint": s["cell"]["fingerprint"]["sha256"]}
     if s is not None:  # ok, or stale: the numbers of older code, shown as such with the commit they ran at
         keys = ("iou_final", "iou_online", "precision", "recall", "f1", "latency_ms_p50", "latency_ms_p99", "hz",
                 "cpu_ms_p50", "cpu_ms_mean", "peak_rss_mb", "n_scans")

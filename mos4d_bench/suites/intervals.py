@@ -18,6 +18,7 @@ import pandas as pd
 
 from mos4d_bench.scoring.bootstrap import Bootstrap, interval, paired_difference, resample_weights
 from mos4d_bench.suites.files import slug
+from mos4d_bench.suites.restore import RESTORED_COUNTS
 
 
 def bootstrap_of(suite: dict[str, Any]) -> Bootstrap:
@@ -27,7 +28,15 @@ def bootstrap_of(suite: dict[str, Any]) -> Bootstrap:
 
 
 def scan_counts(cell_dir: str | Path, sequences: list[str]) -> pd.DataFrame | None:
-    """One row per scored scan of a cell: sequence, scan_index, tp/union final and online; None if incomplete."""
+    """One row per scored scan of a cell: sequence, scan_index, tp/union final and online; None if incomplete.
+
+    From the sequences' ``per_scan.csv``, else from the counts of a cell restored from a committed
+    table (:mod:`mos4d_bench.suites.restore`).
+    """
+    restored = Path(cell_dir) / RESTORED_COUNTS
+    if restored.is_file() and not all((Path(cell_dir) / f"seq_{slug(n)}" / "per_scan.csv").is_file()
+                                      for n in sequences):
+        return pd.read_csv(restored, dtype={"sequence": str})
     frames = []
     for name in sequences:
         path = Path(cell_dir) / f"seq_{slug(name)}" / "per_scan.csv"

@@ -47,6 +47,7 @@ class Progress:
     best: float = -1.0
     best_epoch: int = -1
     elapsed_s: float = 0.0
+    flat: bool = False  # the run ended because its validation curve flattened
 
     @classmethod
     def of(cls, state: dict[str, Any] | None, best_key: str) -> Progress:
@@ -61,7 +62,9 @@ def run_epochs(*, name: str, score_name: str, epochs: int, n_items: int, batch: 
                history: History, curves: CurveLog, progress: Progress, best_key: str,
                step: Callable[[np.ndarray, np.random.Generator], float], validate: Callable[[], Validation],
                save_best: Callable[[int, Validation], None],
-               last_state: Callable[[], dict[str, Any]] = dict) -> tuple[Progress, float]:
+               last_state: Callable[[], dict[str, Any]] = dict,
+               flat: Callable[[], bool] | None = None,
+               lr_at: Callable[[int], float] | None = None) -> tuple[Progress, float]:
     """Train until ``epochs`` are done or the sitting's ``budget_s`` is spent.
 
     Args:
@@ -70,6 +73,11 @@ def run_epochs(*, name: str, score_name: str, epochs: int, n_items: int, batch: 
         validate: the epoch's :class:`Validation`.
         save_best: called as ``save_best(epoch, validation)`` when the score is the best so far.
         last_state: further entries of ``last.pt`` (read at save time).
+        flat: True once the validation curve has flattened (checked after each epoch and before the
+            first, so a resumed run that had flattened stays finished); the run then ends, with
+            ``progress.flat`` set.
+        lr_at: the learning rate of the epoch after so many finished ones (a schedule), set at
+            the start of every epoch; None keeps the optimiser's.
 
     Returns:
         The progress at the end of the sitting and the run's wall time so far (all sittings).
@@ -86,8 +94,12 @@ def run_epochs(*, name: str, score_name: str, epochs: int, n_items: int, batch: 
                        elapsed_s=time.monotonic() - started, history=history.records())
 
     model.train()
-    while p.epoch < epochs:
+    p.flat = bool(flat and p.epoch and flat())
+    while p.epoch < epochs and not p.flat:
         order = np.random.default_rng([seed, p.epoch]).permutation(n_items)
+        if lr_at is not None:
+            for group in optimizer.param_groups:
+                group["lr"] = lr_at(p.epoch)
         losses, stopped = [], None
         for b in track(range(p.step_in_epoch, n_batches), description=f"{name} epoch {p.epoch + 1}/{epochs}"):
             losses.append(step(order[b * batch:(b + 1) * batch], np.random.default_rng([seed, p.epoch, b])))
@@ -114,6 +126,9 @@ def run_epochs(*, name: str, score_name: str, epochs: int, n_items: int, batch: 
         print(f"epoch {p.epoch}: train loss {curves.rows[-1]['train_loss']:.4f} val loss {val.loss:.4f} "
               f"{score_name} {val.score:.4f} best {p.best:.4f}", flush=True)
         save_last(0)
+        p.flat = bool(flat and flat())
+        if p.flat:
+            print(f"epoch {p.epoch}: the validation curve is flat; the run is finished", flush=True)
         if time.monotonic() > sitting_ends:
             break
     curves.plot()

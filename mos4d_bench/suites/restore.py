@@ -1,0 +1,96 @@
+"""Cells taken back from a committed table instead of run again, so a clone (or a machine whose run
+folders are gone) re-runs only the cells whose code, weights or settings changed.
+
+A committed row is taken back when it finished (``ok``), ran with the fingerprint the current code
+and weights give its cell, has the cell's parameters (paths compared by file name: what a weights
+file holds is in the fingerprint, a memo folder is not an input), and the committed per-scan counts
+(``NAME.scans.csv.gz``) cover the suite's scans. Its folder then holds ``summary.json`` marked
+``restored`` (the committed figures, the commit they ran at, and the current cell config) and
+``counts.csv.gz`` (its per-scan counts), which :func:`~mos4d_bench.suites.cells.cell_row` and
+:func:`~mos4d_bench.suites.intervals.scan_counts` read as they read a run. A folder that exists is
+never touched, and a restored cell whose code changes later is stale and runs again like any other.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from mos4d_bench.results import write_json
+from mos4d_bench.suites.files import expand_cells
+
+RESTORED_COUNTS = "counts.csv.gz"  # a restored cell's per-scan counts (intervals.COUNT_COLUMNS)
+# Columns of a table that are not a cell's own figures: its identity, or derived when the table is written.
+DERIVED = ("rank", "cell", "method", "params", "role", "fingerprint", "status", "error", "ran_fingerprint",
+           "iou_final_lo", "iou_final_hi", "iou_online_lo", "iou_online_hi")
+
+
+# Columns read as text whatever they hold (a commit or fingerprint of digits only is not a number).
+TEXT = ("cell", "method", "params", "role", "fingerprint", "ran_fingerprint", "commit", "settings", "pose_source",
+        "status", "error")
+
+
+def comparable(value: Any) -> Any:
+    """Parameters as compared across machines: a path by its file name, the rest as it is."""
+    if isinstance(value, dict):
+        return {k: comparable(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [comparable(v) for v in value]
+    if isinstance(value, str) and "/" in value:
+        return Path(value).name
+    return value
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    return value.item() if hasattr(value, "item") else value
+
+
+def restorable(cell: dict[str, Any], row: dict[str, Any] | None, counts: pd.DataFrame | None,
+               sequences: list[str]) -> bool:
+    """True when the committed ``row`` and ``counts`` are what running ``cell`` now would give."""
+    if row is None or counts is None or row.get("status") != "ok":
+        return False
+    if str(row.get("ran_fingerprint")) != cell["fingerprint"]["sha256"]:
+        return False
+    try:
+        theirs = json.loads(row["params"]) if isinstance(row.get("params"), str) else {}
+    except ValueError:
+        return False
+    if comparable(theirs) != comparable(cell["params"]):
+        return False
+    return list(dict.fromkeys(counts["sequence"])) == list(sequences) and len(counts) == int(row.get("n_scans") or -1)
+
+
+def restore_cells(suite: dict[str, Any], runs: str | Path, table: str | Path, scans: str | Path,
+                  data: str | Path | None = None) -> list[str]:
+    """Write a restored folder in ``runs`` for every cell of ``suite`` with no folder there whose committed
+    row in ``table`` (with its counts in ``scans``) is current; returns their ids."""
+    table, scans = Path(table), Path(scans)
+    if not table.is_file() or not scans.is_file():
+        return []
+    text = dict.fromkeys(TEXT, str)
+    rows = {r["cell"]: r for r in pd.read_csv(table, dtype=text).to_dict("records")}
+    counts = pd.read_csv(scans, dtype={"sequence": str, "cell": str})
+    by_cell = {str(c): f.drop(columns="cell").reset_index(drop=True) for c, f in counts.groupby("cell", sort=False)}
+    sequences = list(suite["dataset"]["sequences"])
+    restored = []
+    for cell in expand_cells(suite, runs, data, resolve=False):
+        folder = Path(cell["dir"])
+        row = rows.get(cell["id"])
+        if folder.exists() or not restorable(cell, row, by_cell.get(cell["id"]), sequences):
+            continue
+        folder.mkdir(parents=True)
+        by_cell[cell["id"]].to_csv(folder / RESTORED_COUNTS, index=False, compression={"method": "gzip", "mtime": 0})
+        figures = {k: _plain(v) for k, v in row.items() if k not in DERIVED and not k.startswith("param.")}
+        write_json(folder / "summary.json", {
+            "level": "cell", "status": "ok", "cell": cell, "suite": cell["suite"], "seed": cell["seed"],
+            "restored": {"table": str(table), "commit": figures.get("commit"), "figures": figures},
+            "provenance": {"git_commit": figures.get("commit") or "unknown"}})
+        restored.append(cell["id"])
+    return restored
