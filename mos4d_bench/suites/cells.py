@@ -11,6 +11,7 @@ tried again on the next run.
 
 from __future__ import annotations
 
+import functools
 import json
 import traceback
 from datetime import datetime, timezone
@@ -28,6 +29,14 @@ from mos4d_bench.suites.files import sequence_frames, slug
 from mos4d_bench.suites.identity import cell_state, method_params, same_config
 from mos4d_bench.suites.models import missing_models
 from mos4d_bench.suites.restore import RESTORED_COUNTS
+
+
+@functools.cache
+def started_commit() -> str:
+    """The commit this process's code came from, read when it first runs a cell (its modules are
+    imported by then), not when a cell finishes: a cell that ran for an hour across a commit ran the
+    older code."""
+    return git_commit()
 
 
 def cell_finished(cell: dict[str, Any]) -> bool:
@@ -63,6 +72,7 @@ def run_sequence(cell: dict[str, Any], name: str, method: Any = None, logger: An
         method: a method to reuse (made from the cell's config when None).
         seq_dir: where to write (default ``CELL/seq_XX``; a backend may write elsewhere and move it).
     """
+    started_commit()
     if seq_dir is None:
         if not force and sequence_finished(cell, name):
             return read_json(sequence_dir(cell, name) / "summary.json")
@@ -90,12 +100,13 @@ def finish_cell(cell: dict[str, Any]) -> Path:
         raise RuntimeError(f"sequences {unfinished} of cell {cell['id']} have no summary")
     summaries = [read_json(sequence_dir(cell, n) / "summary.json") for n in names]
     total = aggregate(summaries, [sequence_dir(cell, n) / "per_scan.csv" for n in names])
-    total.update(level="cell", status="ok", cell=cell, provenance=provenance(cell["seed"]),
+    total.update(level="cell", status="ok", cell=cell,
+                 provenance={**provenance(cell["seed"]), "git_commit": started_commit()},
                  suite=cell["suite"], seed=cell["seed"])
     if cell.get("submission_zip") and cell.get("export_predictions"):
         folders = {n: sequence_dir(cell, n) / "predictions" for n in names}
         description = {"method": cell.get("method"), "params": cell.get("params"), "suite": cell.get("suite"),
-                       "git_commit": git_commit()}
+                       "git_commit": started_commit()}
         total["submission_zip"] = str(write_submission_zip(cell_dir, folders, description))
     write_json(cell_dir / "summary.json", total)
     (cell_dir / "error.json").unlink(missing_ok=True)
@@ -114,6 +125,7 @@ def run_cell(cell: dict[str, Any], logger: Any = None, force: bool = False) -> P
 
     if cell_finished(cell) and not force:
         return Path(cell["dir"]) / "summary.json"
+    started_commit()
     try:
         check_models(cell)
         method = make_method(cell["method"], **method_params(cell))

@@ -1,5 +1,6 @@
 """Suites: TOML with include and grid, failure isolation, resume, leaderboards, results.load."""
 
+import itertools
 import json
 
 import numpy as np
@@ -157,3 +158,22 @@ def test_cells_outside_a_part_are_not_run_not_failed(suite_file, tmp_path):
     assert board.loc["oracle", "status"] == "ok" and board.loc["bad-p", "status"] == "failed"
     assert board.loc["random_p=0.1", "status"] == "not run" and not isinstance(board.loc["random_p=0.1", "error"], str)
     assert not (tmp_path / "out" / "random_p=0.1").exists()
+
+
+def test_a_cell_records_the_commit_its_process_started_at_not_the_one_it_finished_at(suite_file, tmp_path,
+                                                                                        monkeypatch):
+    commits = itertools.chain(["aaaa111"], itertools.repeat("bbbb222"))
+    monkeypatch.setattr(suites_runner, "git_commit", lambda: next(commits))
+    suites_runner.started_commit.cache_clear()
+    real = suites_runner.run
+
+    def run_across_a_commit(*args, **kwargs):  # someone commits while the cell runs
+        suites_runner.git_commit()
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(suites_runner, "run", run_across_a_commit)
+    try:
+        board = run_suite(suite_file, tmp_path / "out", only=["oracle"]).set_index("cell")
+    finally:
+        suites_runner.started_commit.cache_clear()
+    assert board.loc["oracle", "commit"] == "aaaa111"
