@@ -145,6 +145,7 @@ def warm_start(model: torch.nn.Module, path: Path, net_config: dict[str, Any]) -
 def train(config: TrainConfig) -> dict[str, Any]:
     """Train lmnet; returns the model card."""
     opts = options(config.params)
+    init = warmstart.resolve_init(opts["init"], WEIGHTS_DIR) if opts["init"] else None  # before any work
     epochs = config.epochs or DEFAULT_EPOCHS
     torch.set_num_threads(int(opts["threads"]))
     seed_everything(config.seed, deterministic=True)
@@ -174,7 +175,6 @@ def train(config: TrainConfig) -> dict[str, Any]:
     net_config = {**geometry, "n_residuals": n_res, "widths": opts["widths"], "dropout": float(opts["dropout"]),
                   "min_range": ranges[0], "max_range": ranges[1], "convention": opts["convention"]}
     model = build_network(net_config)
-    init = warmstart.resolve_init(opts["init"], WEIGHTS_DIR) if opts["init"] else None
     if init is not None and not config.resume:  # a resumed run already holds its (fine-tuned) weights
         norm = warm_start(model, init, net_config)
     optimizer = torch.optim.Adam(model.parameters(), lr=float(opts["lr"]), weight_decay=float(opts["weight_decay"]))
