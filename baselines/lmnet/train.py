@@ -129,8 +129,9 @@ def point_validation(bundle: dict[str, Any], config: TrainConfig, stride: int = 
     return counts.iou
 
 
-def warm_start(model: torch.nn.Module, path: Path, net_config: dict[str, Any]) -> Normalisation:
-    """Load ``path``'s weights into ``model``; returns the normalisation they were trained with."""
+def warm_start(model: torch.nn.Module, path: Path, net_config: dict[str, Any], load: bool = True) -> Normalisation:
+    """The normalisation ``path``'s weights were trained with, after loading them into ``model`` (``load``;
+    a resumed run already holds its fine-tuned weights, but trains on with the init's normalisation)."""
     bundle, _ = load_checkpoint_file(path)
     theirs = plain(bundle.get("config") or {})
     differ = sorted(k for k in ("n_residuals", "widths", "convention", "H", "W") if k in theirs
@@ -138,7 +139,8 @@ def warm_start(model: torch.nn.Module, path: Path, net_config: dict[str, Any]) -
     if differ:
         raise ValueError(f"init: {path} was trained with other {', '.join(differ)} than this run "
                          f"({', '.join(f'{k}={theirs[k]}' for k in differ)})")
-    model.load_state_dict({k: v.float() for k, v in bundle["state_dict"].items()})
+    if load:
+        model.load_state_dict({k: v.float() for k, v in bundle["state_dict"].items()})
     return Normalisation.from_dict(plain(bundle["norm"]))
 
 
@@ -175,15 +177,16 @@ def train(config: TrainConfig) -> dict[str, Any]:
     net_config = {**geometry, "n_residuals": n_res, "widths": opts["widths"], "dropout": float(opts["dropout"]),
                   "min_range": ranges[0], "max_range": ranges[1], "convention": opts["convention"]}
     model = build_network(net_config)
-    if init is not None and not config.resume:  # a resumed run already holds its (fine-tuned) weights
-        norm = warm_start(model, init, net_config)
+    if init is not None:
+        norm = warm_start(model, init, net_config, load=not config.resume)
     optimizer = torch.optim.Adam(model.parameters(), lr=float(opts["lr"]), weight_decay=float(opts["weight_decay"]))
     ckpt = Checkpointer(out)
     state = ckpt.load_last(model, optimizer) if config.resume else None
     progress = Progress.of(state, "best_iou")
     history = History.of(state)
+    init_record = warmstart.init_record(init, WEIGHTS_DIR)
     history.begin(config.command(), data_record(config, train_seqs + val_seqs), progress.global_step,
-                  plain_options(opts) | {"init": warmstart.init_record(init, WEIGHTS_DIR)})
+                  plain_options(opts) | {"init": init_record})
     items = [(c, i) for c, cache_ in enumerate(train_caches) for i in range(len(cache_))]
     batch, pos_weight = int(opts["batch"]), class_weight(train_caches, opts["pos_weight"])
 
@@ -230,7 +233,7 @@ def train(config: TrainConfig) -> dict[str, Any]:
                  "val": ",".join(config.val), "sensor": sensor, "sim": train_seqs[0].provenance.get("meta")},
         "val_iou_points_knn": point_iou, "val_iou_pixels": best_iou, "best_epoch": best_epoch, "epochs": epochs,
         "steps": global_step, "training_time_s": round(train_time, 1), "hardware": hardware(),
-        "init": warmstart.init_record(init, WEIGHTS_DIR) if init else None,
+        "init": init_record,
         "stopped": "validation curve flat" if progress.flat else None,
         "network": {"widths": "-".join(map(str, opts["widths"])), "parameters": parameter_count(model),
                     "salsanext_parameters": int(SALSANEXT_PARAMETERS), "input_channels": 5 + n_res},

@@ -153,6 +153,17 @@ def test_init_starts_from_the_given_weights_and_keeps_their_normalisation(data, 
     assert bad.exit_code == 2 and "init" in bad.output and "widths" in bad.output  # one line, no traceback
 
 
+def test_a_resumed_warm_start_trains_on_with_the_inits_normalisation(data, tmp_path):
+    train(data, tmp_path / "src", epochs=1)
+    bundle = torch.load(tmp_path / "src" / "best.pt", weights_only=True)
+    bundle["norm"]["mean"] = [m + 1.0 for m in bundle["norm"]["mean"]]  # not the training data's own
+    torch.save(bundle, tmp_path / "init.pt")
+    train(data, tmp_path / "ft", f"init={tmp_path / 'init.pt'}", epochs=1)
+    card = train(data, tmp_path / "ft", f"init={tmp_path / 'init.pt'}", epochs=2, resume=True)
+    for key in ("mean", "std"):  # float32 in the run
+        assert card["normalisation"][key] == pytest.approx(bundle["norm"][key], rel=1e-6)
+
+
 def test_a_flat_validation_curve_ends_the_run_and_resume_keeps_it_finished(data, tmp_path):
     # lr 0: only batch-norm statistics move, so the validation IoU soon stops improving.
     card = train(data, tmp_path, "lr=0", "weight_decay=0", "plateau=0.5", "min_epochs=3", epochs=20)
