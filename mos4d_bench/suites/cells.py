@@ -160,6 +160,11 @@ def sequences_cpu_mean(cell_dir: Path) -> float | None:
     return total / steps if steps else None
 
 
+def stale_error(state: str, commit: str) -> str | None:
+    """A finished cell's error column: none when current, else that it is stale and the commit it ran at."""
+    return None if state == "ok" else f"stale: code or weights changed since it ran (commit {commit[:10]})"
+
+
 def cell_row(cell: dict[str, Any]) -> dict[str, Any]:
     """The cell's leaderboard row, from its summary or its error record."""
     base = {"cell": cell["id"], "method": cell["method"], "params": json.dumps(cell["params"], sort_keys=True),
@@ -167,15 +172,14 @@ def cell_row(cell: dict[str, Any]) -> dict[str, Any]:
     cell_dir = Path(cell["dir"])
     state, s = cell_state(cell)
     if s is not None and s.get("restored"):  # taken back from a committed table (mos4d_bench.suites.restore)
-        commit = s["restored"].get("commit") or "unknown"
-        error = None if state == "ok" else f"stale: code or weights changed since it ran (commit {commit[:10]})"
-        return {**base, **s["restored"]["figures"], "status": state, "error": error,
+        return {**base, **s["restored"]["figures"], "status": state,
+                "error": stale_error(state, s["restored"].get("commit") or "unknown"),
                 "ran_fingerprint": s["cell"]["fingerprint"]["sha256"]}
     if s is not None:  # ok, or stale: the numbers of older code, shown as such with the commit they ran at
         keys = ("iou_final", "iou_online", "precision", "recall", "f1", "latency_ms_p50", "latency_ms_p99", "hz",
                 "cpu_ms_p50", "cpu_ms_mean", "peak_rss_mb", "n_scans")
         commit = (s.get("provenance") or {}).get("git_commit", "unknown")
-        error = None if state == "ok" else f"stale: code or weights changed since it ran (commit {commit[:10]})"
+        error = stale_error(state, commit)
         imported = {"imported": bool(s["method"].get("imported", False)), "timed": bool(s["method"].get("timed", True))}
         figures = {k: s.get(k) for k in keys}
         if figures["cpu_ms_mean"] is None:
