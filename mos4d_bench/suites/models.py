@@ -25,7 +25,11 @@ table (``mos4d-bench suite FILE --train-missing``)::
 ``{train.NAME}`` in a method's ``params``, ``grid`` or ``optional_params`` becomes the weights file,
 first found of:
 
-1. ``OUT/best.pt`` of a finished run (its model card ``OUT/best.json`` says ``finished``);
+1. ``OUT/best.pt`` of a finished run (its model card ``OUT/best.json`` says ``finished``), unless
+   the ``shipped`` weights were made from that very file (the shipped card's
+   ``shipped.source_sha256``, written by :mod:`mos4d_bench.training.ship`): then the shipped
+   weights, which are what a clone scores with (the run folder left behind after shipping would
+   otherwise give this checkout's cells other weights, float32 instead of float16, than a clone's);
 2. the ``shipped`` weights;
 3. ``OUT/best.pt`` of an unfinished run (a warning says so);
 4. ``OUT/best.pt`` although absent: such a cell fails with the command to run, unless the suite
@@ -179,6 +183,17 @@ def _finished(out: Path) -> bool:
         return False
 
 
+def shipped_from(shipped: Path) -> str | None:
+    """sha256 of the run's ``best.pt`` that shipped weights were made from (their card's record), or None."""
+    card = shipped / "model_card.json" if shipped.is_dir() else shipped.with_suffix(".json")
+    try:
+        record = json.loads(card.read_text()).get("shipped") or {}
+    except (OSError, ValueError, AttributeError):
+        return None
+    source = record.get("source_sha256") if isinstance(record, dict) else None
+    return source if isinstance(source, str) else None
+
+
 def model_status(suite: dict[str, Any], name: str) -> ModelStatus:
     """Find the weights of ``[train.NAME]`` (see the module docstring for the order)."""
     section = (suite.get("train") or {}).get(name)
@@ -188,9 +203,12 @@ def model_status(suite: dict[str, Any], name: str) -> ModelStatus:
     best = out / "best.pt"
     shipped = _shipped_path(section)
     cmd = command(section)
+    shipped_present = shipped is not None and present(shipped)
     if best.is_file() and _finished(out):
+        if shipped_present and shipped_from(shipped) == file_sha256(best):
+            return ModelStatus(name, shipped, "shipped", cmd)  # this run is the one that was shipped
         return ModelStatus(name, best, "trained", cmd)
-    if shipped is not None and present(shipped):
+    if shipped_present:
         return ModelStatus(name, shipped, "shipped", cmd)
     if best.is_file():
         return ModelStatus(name, best, "partial", cmd)

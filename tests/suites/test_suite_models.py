@@ -106,6 +106,27 @@ def test_weights_lookup_order(setup):
     assert model_status(suite, "toy").source == "trained"
 
 
+def test_a_run_that_was_shipped_resolves_to_the_shipped_weights(setup):
+    """After `ship`, the run folder left behind must not give this checkout other weights than a clone's."""
+    from mos4d_bench.provenance import file_sha256
+    from mos4d_bench.training.ship import ship
+
+    path, tmp, _ = setup
+    suite = load_suite(path)
+    out = tmp / "runs" / "toy"
+    out.mkdir(parents=True)
+    (out / "best.pt").write_text("0.1")
+    (out / "best.json").write_text('{"finished": true}')
+    ship(out, tmp / "shipped.pt")  # the card beside it records best.pt's sha256
+    status = model_status(suite, "toy")
+    assert (status.source, status.weights) == ("shipped", tmp / "shipped.pt")
+    assert json.loads((tmp / "shipped.json").read_text())["shipped"]["source_sha256"] == file_sha256(out / "best.pt")
+    (out / "best.pt").write_text("0.3")  # trained on after shipping: the new run wins again
+    assert model_status(suite, "toy").source == "trained"
+    (tmp / "shipped.json").write_text("not json")  # an unreadable card is no match either
+    assert model_status(suite, "toy").source == "trained"
+
+
 def test_cells_record_models_params_and_frames(setup):
     path, tmp, _ = setup
     suite = load_suite(path)
