@@ -229,6 +229,26 @@ def write_suite_report(suite: dict[str, Any], board: pd.DataFrame, out: Path, ru
         written.append(out / f"{stem}-published.csv")
         comparison(board, report["published"]).to_csv(written[-1], index=False)
     lines += [f"![{stem}]({f.name})" for f in figures]
-    written[1].write_text("\n".join(lines).rstrip() + "\n")
+    text = "\n".join(lines).rstrip() + "\n"
+    if not (written[1].is_file() and same_but_build(written[1].read_text(), text)):
+        written[1].write_text(text)
     return written + figures
+
+
+# Provenance lines that describe the build, not the table: the commit of the checkout, the machine
+# and the date of the regeneration.
+BUILD_LINES = ("- code: git ", "- machine: ", "- date: ")
+
+
+def same_but_build(old: str, new: str) -> bool:
+    """True when two tables differ only in their build lines.
+
+    A table whose rows, intervals, models and settings did not change keeps its file as committed:
+    the build lines it has still describe a build that made these very rows, and regenerating the
+    whole leaderboard then changes only the tables that changed.
+    """
+    def kept(text: str) -> list[str]:
+        return [line for line in text.splitlines() if not line.startswith(BUILD_LINES)]
+
+    return kept(old) == kept(new)
 
