@@ -55,6 +55,7 @@ from typing import Any
 from mos4d_bench.method import method_class
 from mos4d_bench.provenance import file_sha256
 from mos4d_bench.training import TrainConfig, trainer
+from mos4d_bench.training.ship import shipped_source_sha256
 
 TRAIN_KEYS = {"method", "data", "format", "train", "val", "out", "seed", "epochs", "params", "shipped", "description",
               "poses"}
@@ -183,17 +184,6 @@ def _finished(out: Path) -> bool:
         return False
 
 
-def shipped_from(shipped: Path) -> str | None:
-    """sha256 of the run's ``best.pt`` that shipped weights were made from (their card's record), or None."""
-    card = shipped / "model_card.json" if shipped.is_dir() else shipped.with_suffix(".json")
-    try:
-        record = json.loads(card.read_text()).get("shipped") or {}
-    except (OSError, ValueError, AttributeError):
-        return None
-    source = record.get("source_sha256") if isinstance(record, dict) else None
-    return source if isinstance(source, str) else None
-
-
 def model_status(suite: dict[str, Any], name: str) -> ModelStatus:
     """Find the weights of ``[train.NAME]`` (see the module docstring for the order)."""
     section = (suite.get("train") or {}).get(name)
@@ -205,7 +195,7 @@ def model_status(suite: dict[str, Any], name: str) -> ModelStatus:
     cmd = command(section)
     shipped_present = shipped is not None and present(shipped)
     if best.is_file() and _finished(out):
-        if shipped_present and shipped_from(shipped) == file_sha256(best):
+        if shipped_present and shipped_source_sha256(shipped) == file_sha256(best):
             return ModelStatus(name, shipped, "shipped", cmd)  # this run is the one that was shipped
         return ModelStatus(name, best, "trained", cmd)
     if shipped_present:

@@ -53,6 +53,21 @@ def is_model_folder_run(run: str | Path) -> bool:
     return all((Path(run) / name).is_file() for name in SEMANTIC_FILES)
 
 
+def card_base(dest: Path) -> Path:
+    """Where a shipped model's card lives (``.md`` / ``.json``): beside a weights file, inside a model folder."""
+    return dest / "model_card" if dest.is_dir() else dest
+
+
+def shipped_source_sha256(dest: str | Path) -> str | None:
+    """sha256 of the run's ``best.pt`` that shipped weights were made from (their card's record), or None."""
+    try:
+        record = json.loads(card_base(Path(dest)).with_suffix(".json").read_text()).get("shipped") or {}
+    except (OSError, ValueError, AttributeError):
+        return None
+    source = record.get("source_sha256") if isinstance(record, dict) else None
+    return source if isinstance(source, str) else None
+
+
 def _write_weights(source: Path, dest: Path, half: bool) -> None:
     import torch
 
@@ -86,7 +101,7 @@ def ship(run: str | Path, dest: str | Path, half: bool = False) -> dict[str, Any
     record = {"from": str(source), "source_sha256": file_sha256(source), "sha256": file_sha256(dest),
               "dtype": "float16" if half else "as trained"}
     card, title = _card(run)
-    write_model_card(dest, {**card, "shipped": record}, title)
+    write_model_card(card_base(dest), {**card, "shipped": record}, title)
     for suffix in (".csv", ".png"):
         curves = run / f"curves{suffix}"
         if curves.is_file():
@@ -108,7 +123,7 @@ def ship_folder(run: Path, dest: Path, half: bool = False) -> dict[str, Any]:
               "dtype": "float16" if half else "as trained", "layout": "SalsaNext model folder",
               "files": {name: file_sha256(dest / name) for name in (FOLDER_WEIGHTS, *SEMANTIC_FILES)}}
     card, title = _card(run)
-    write_model_card(dest / "model_card", {**card, "shipped": record}, title)
+    write_model_card(card_base(dest), {**card, "shipped": record}, title)
     for suffix in (".csv", ".png"):
         curves = run / f"curves{suffix}"
         if curves.is_file():
