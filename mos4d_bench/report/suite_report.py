@@ -89,6 +89,11 @@ def suite_ref(suite: dict[str, Any], short: bool = False) -> str:
     return str(path)
 
 
+# Provenance lines that describe the build, not the table: the checkout's commit (with the package
+# versions), the machine and the date of the regeneration (see same_but_build).
+CODE_LINE, MACHINE_LINE, DATE_LINE = BUILD_LINES = ("- code: git ", "- machine: ", "- date: ")
+
+
 def provenance_lines(suite: dict[str, Any], run_dir: Path, data: str | Path | None = None) -> list[str]:
     versions = package_versions()
     path = Path(suite["path"])
@@ -106,9 +111,9 @@ def provenance_lines(suite: dict[str, Any], run_dir: Path, data: str | Path | No
         lines.append(f"- model `{name}`: {m['source']} weights `{shown_path(m['weights'])}` ({state}); "
                      f"made by `{m['command']}`")
     shown = ", ".join(f"{k} {v}" for k, v in versions.items() if v)
-    lines += [f"- code: git {git_commit()}; {shown}",
-              f"- machine: {machine()} (latency is this machine's, under its load then)",
-              f"- date: {datetime.now(timezone.utc).isoformat(timespec='seconds')}"]
+    lines += [f"{CODE_LINE}{git_commit()}; {shown}",
+              f"{MACHINE_LINE}{machine()} (latency is this machine's, under its load then)",
+              f"{DATE_LINE}{datetime.now(timezone.utc).isoformat(timespec='seconds')}"]
     return lines
 
 
@@ -233,11 +238,6 @@ def write_suite_report(suite: dict[str, Any], board: pd.DataFrame, out: Path, ru
     if not (written[1].is_file() and same_but_build(written[1].read_text(), text)):
         written[1].write_text(text)
     return written + figures
-
-
-# Provenance lines that describe the build, not the table: the commit of the checkout, the machine
-# and the date of the regeneration.
-BUILD_LINES = ("- code: git ", "- machine: ", "- date: ")
 
 
 def same_but_build(old: str, new: str) -> bool:
