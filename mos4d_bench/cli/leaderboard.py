@@ -30,7 +30,8 @@ def leaderboard_command(
                                          "cell from OUT's committed table and per-scan counts instead of running it. "
                                          "Without it every cell runs, which is what reproducing a table means."),
     data: Path | None = typer.Option(None, "--data", "-d", help="Override the suites' dataset root."),
-    jobs: int = typer.Option(1, "--jobs", "-j", help="Cells run in parallel processes (local backend)."),
+    jobs: int = typer.Option(1, "--jobs", "-j",
+                             help="Parallel processes (local backend): every sequence of every cell is one task."),
     backend: str = typer.Option("local", "--backend", help="local or ray."),
     address: str | None = typer.Option(None, "--address", help="Ray cluster address."),
     train_missing: bool = typer.Option(False, "--train-missing",

@@ -80,7 +80,7 @@ def suite_command(
     suite: str = typer.Argument(..., help="A suite file (suites/NAME.toml) or its name."),
     out: Path = typer.Option(..., "--out", "-o", help="Output folder: one folder per cell, leaderboard.csv/.md/.png."),
     data: Path | None = typer.Option(None, "--data", "-d", help="Override the suite's dataset root."),
-    jobs: int = typer.Option(1, "--jobs", "-j", help="Cells run in parallel processes."),
+    jobs: int = typer.Option(1, "--jobs", "-j", help="Parallel processes: every sequence of every cell is one task."),
     rerun: Path | None = typer.Option(None, "--rerun", help="Write a bar chart of the grid to this .rrd file."),
     rerun_spawn: bool = typer.Option(False, "--rerun-spawn", help="Show it in a live rerun viewer."),
     backend: str = typer.Option("local", "--backend",

@@ -6,8 +6,10 @@ each cell as it is written (``on_done(cell, path)``, ``path`` being ``summary.js
 do not depend on the backend: every cell and sequence is seeded from its config alone.
 
 - ``local`` (default): ``jobs=1`` runs cells one after another in this process; ``jobs>1``
-  in a pool of spawned processes (nothing leaks from this process into them), each with
-  ``cpu_count // jobs`` torch threads, so that the pool does not oversubscribe the cores.
+  runs one task per sequence of every cell, as Ray does, in a pool of spawned processes
+  (nothing leaks from this process into them), each with ``cpu_count // jobs`` torch threads,
+  so that the pool does not oversubscribe the cores, and one long cell (many
+  sequences of a slow method) spreads over the whole pool instead of holding one process.
 - ``ray``: one Ray task per sequence of every cell (``pip install "mos4d-bench[ray]"``).
   ``address`` joins a running cluster (``ray start --head`` on one machine, ``ray start
   --address HEAD:6379`` on the others, then ``--address HEAD:6379`` or ``auto`` here);
@@ -26,7 +28,7 @@ import os
 import tempfile
 import traceback
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -70,14 +72,18 @@ class LocalBackend:
         threads = max(1, (os.cpu_count() or 1) // self.jobs)
         with ProcessPoolExecutor(max_workers=self.jobs, mp_context=multiprocessing.get_context("spawn"),
                                  initializer=_limit_threads, initargs=(threads,)) as pool:
-            futures = {pool.submit(ops.run_cell, cell, None, force): cell for cell in cells}
-            for future in as_completed(futures):
-                cell = futures[future]
+
+            def submit(cell: dict[str, Any], name: str) -> Any:  # the output folder is this machine's
+                return pool.submit(sequence_task, ops.run_sequence, cell, name, force, True)
+
+            def next_done(pending: dict[Any, Any]) -> tuple[Any, dict[str, Any]]:
+                future = next(iter(wait(pending, return_when=FIRST_COMPLETED).done))
                 try:
-                    path = future.result()
+                    return future, future.result()
                 except Exception as exc:  # the worker itself died
-                    path = ops.record_failure(cell, exc, traceback.format_exc())
-                on_done(cell, path)
+                    return future, {"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()}
+
+            run_sequences(cells, force, on_done, ops, submit, next_done, shared_fs=True)
 
 
 def _limit_threads(threads: int) -> None:
@@ -148,46 +154,67 @@ class RayBackend:
             return
         ray = self._ray()
         task = ray.remote(num_cpus=self.task_cpus)(sequence_task)
-        pending: dict[Any, tuple[dict[str, Any], str]] = {}
-        waiting: dict[str, set[str]] = {}
-        errors: dict[str, tuple[str, str]] = {}
 
-        def finish(cell: dict[str, Any]) -> None:
-            if cell["id"] in errors:
-                path = ops.record_failure(cell, *errors[cell["id"]])
-            else:
-                try:
-                    path = ops.finish_cell(cell)
-                except Exception as exc:
-                    path = ops.record_failure(cell, exc, traceback.format_exc())
-            on_done(cell, path)
+        def submit(cell: dict[str, Any], name: str) -> Any:
+            return task.remote(ops.run_sequence, cell, name, force, self.shared_fs)
 
-        for cell in cells:
-            missing = ops.missing_models(cell)
-            if missing:  # fail here, as a local run would, without a round trip
-                errors[cell["id"]] = ("FileNotFoundError: " + "; ".join(missing), "")
-                finish(cell)
-                continue
-            names = [n for n in cell["dataset"]["sequences"] if force or not ops.sequence_finished(cell, n)]
-            waiting[cell["id"]] = set(names)
-            for name in names:
-                pending[task.remote(ops.run_sequence, cell, name, force, self.shared_fs)] = (cell, name)
-            if not names:
-                finish(cell)
-        while pending:
+        def next_done(pending: dict[Any, Any]) -> tuple[Any, dict[str, Any]]:
             ready, _ = ray.wait(list(pending), num_returns=1)
-            cell, name = pending.pop(ready[0])
             try:
-                result = ray.get(ready[0])
+                return ready[0], ray.get(ready[0])
             except Exception as exc:  # the task's worker died
-                result = {"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()}
-            if "error" in result:
-                errors.setdefault(cell["id"], (result["error"], result.get("traceback", "")))
-            else:
-                _write_sequence(ops.sequence_dir(cell, name), result["files"])
-            waiting[cell["id"]].discard(name)
-            if not waiting[cell["id"]]:
-                finish(cell)
+                return ready[0], {"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()}
+
+        run_sequences(cells, force, on_done, ops, submit, next_done, self.shared_fs)
+
+
+def run_sequences(cells: list[dict[str, Any]], force: bool, on_done: OnDone, ops: CellOps,
+                  submit: Callable[[dict[str, Any], str], Any],
+                  next_done: Callable[[dict[Any, Any]], tuple[Any, dict[str, Any]]], shared_fs: bool) -> None:
+    """Every unfinished sequence of every cell as one task; a cell is summed once its sequences are in.
+
+    ``submit(cell, name)`` starts :func:`sequence_task` somewhere and returns a handle;
+    ``next_done(pending)`` waits for one handle of ``pending`` and returns it with its result.
+    A sequence's files come back in the result unless ``shared_fs`` (then the task wrote them).
+    A cell whose models are missing fails here, without a round trip; a failed sequence fails
+    its cell (the first error is kept) and the other sequences still run.
+    """
+    pending: dict[Any, tuple[dict[str, Any], str]] = {}
+    waiting: dict[str, set[str]] = {}
+    errors: dict[str, tuple[str, str]] = {}
+
+    def finish(cell: dict[str, Any]) -> None:
+        if cell["id"] in errors:
+            path = ops.record_failure(cell, *errors[cell["id"]])
+        else:
+            try:
+                path = ops.finish_cell(cell)
+            except Exception as exc:
+                path = ops.record_failure(cell, exc, traceback.format_exc())
+        on_done(cell, path)
+
+    for cell in cells:
+        missing = ops.missing_models(cell)
+        if missing:
+            errors[cell["id"]] = ("FileNotFoundError: " + "; ".join(missing), "")
+            finish(cell)
+            continue
+        names = [n for n in cell["dataset"]["sequences"] if force or not ops.sequence_finished(cell, n)]
+        waiting[cell["id"]] = set(names)
+        for name in names:
+            pending[submit(cell, name)] = (cell, name)
+        if not names:
+            finish(cell)
+    while pending:
+        handle, result = next_done(pending)
+        cell, name = pending.pop(handle)
+        if "error" in result:
+            errors.setdefault(cell["id"], (result["error"], result.get("traceback", "")))
+        elif not shared_fs:
+            _write_sequence(ops.sequence_dir(cell, name), result["files"])
+        waiting[cell["id"]].discard(name)
+        if not waiting[cell["id"]]:
+            finish(cell)
 
 
 def _write_sequence(target: Path, files: dict[str, bytes]) -> None:

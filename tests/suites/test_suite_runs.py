@@ -177,3 +177,39 @@ def test_a_cell_records_the_commit_its_process_started_at_not_the_one_it_finishe
     finally:
         suites_runner.started_commit.cache_clear()
     assert board.loc["oracle", "commit"] == "aaaa111"
+
+
+def test_a_process_pool_runs_every_sequence_as_a_task_and_gives_the_in_process_results(tmp_path):
+    # jobs > 1: one task per sequence, so one long cell spreads over the pool; the numbers cannot change.
+    root = tmp_path / "data"
+    write_toy_sequence(root, "00", n_scans=5, n_points=300)
+    write_toy_sequence(root, "01", n_scans=4, n_points=250, seed=4)
+    suite = {"name": "pool", "version": 1, "dataset": {"root": str(root), "sequences": ["00", "01"]},
+             "evaluation": {"max_range": 40.0},
+             "methods": [{"name": "static"}, {"name": "random", "params": {"seed": 1}, "grid": {"p": [0.1, 0.9]}},
+                         {"name": "oracle"}, {"name": "random", "label": "bad-p", "params": {"p": 7.0}},
+                         {"name": "predictions", "label": "only-01", "params": {"dir": str(tmp_path / "pred")}}]}
+    for scan in sorted((root / "sequences" / "01" / "velodyne").glob("*.bin")):  # labels for 01, none for 00
+        folder = tmp_path / "pred" / "sequences" / "01" / "predictions"
+        folder.mkdir(parents=True, exist_ok=True)
+        n = len(np.fromfile(scan, dtype=np.float32)) // 4
+        np.full(n, 9, dtype=np.uint32).tofile(folder / f"{scan.stem}.label")
+    same = ["cell", "iou_final", "iou_online", "precision", "recall", "n_scans", "status"]
+    here = run_suite(dict(suite), tmp_path / "here").sort_values("cell").reset_index(drop=True)
+    pool = run_suite(dict(suite), tmp_path / "pool", jobs=2).sort_values("cell").reset_index(drop=True)
+    assert here[same].equals(pool[same]) and (pool["status"] == "ok").sum() == 4
+    assert list(pool.loc[pool["status"] != "ok", "cell"]) == ["bad-p", "only-01"]
+    error = json.loads((tmp_path / "pool" / "bad-p" / "error.json").read_text())["error"]
+    assert "p must lie in [0, 1]" in error
+    # Its sequences are tasks of their own: 00 failed (no predictions) and 01 still ran, in the pool only.
+    assert pool.set_index("cell").loc["only-01", "status"] == "failed"
+    assert (tmp_path / "pool" / "only-01" / "seq_01" / "summary.json").is_file()
+    assert not (tmp_path / "here" / "only-01" / "seq_01" / "summary.json").exists()
+    # A cell missing one sequence resumes at that sequence only.
+    cell = tmp_path / "pool" / "random_p=0.9"
+    kept = (cell / "seq_00" / "summary.json").stat().st_mtime_ns
+    (cell / "seq_01" / "summary.json").unlink()
+    (cell / "summary.json").unlink()
+    again = run_suite(dict(suite), tmp_path / "pool", jobs=2).sort_values("cell").reset_index(drop=True)
+    assert again[same].equals(pool[same]) and (cell / "seq_01" / "summary.json").is_file()
+    assert (cell / "seq_00" / "summary.json").stat().st_mtime_ns == kept
