@@ -47,6 +47,24 @@ def user_errors(command: Callable[..., Any]) -> Callable[..., Any]:
     return wrapped
 
 
+def sequence_ids(text: str) -> list[str]:
+    """Comma-separated sequence ids, where ``A-B`` (digits) is every id from A to B, as wide as A.
+
+    >>> sequence_ids("00, 01,08"), sequence_ids("11-14,20"), sequence_ids("8-10")
+    (['00', '01', '08'], ['11', '12', '13', '14', '20'], ['8', '9', '10'])
+    """
+    ids: list[str] = []
+    for item in (s.strip() for s in text.split(",")):
+        first, dash, last = item.partition("-")
+        if dash and first.isdigit() and last.isdigit():
+            if int(last) < int(first):
+                raise ValueError(f"sequence range {item!r} runs backwards")
+            ids += [f"{i:0{len(first)}d}" for i in range(int(first), int(last) + 1)]
+        elif item:
+            ids.append(item)
+    return ids
+
+
 def parse_frames(text: str | None) -> tuple[int | None, int | None] | None:
     """``"a:b"`` -> (a, b), either side optional; None stays None."""
     if not text:

@@ -10,7 +10,7 @@ from rich.console import Console
 from rich.table import Table
 
 from mos4d_bench.cli.app import app
-from mos4d_bench.cli.common import parse_frames, user_errors
+from mos4d_bench.cli.common import parse_frames, sequence_ids, user_errors
 
 
 @app.command()
@@ -19,7 +19,8 @@ def score(
     data: Path = typer.Option(..., "--data", "-d", help="Dataset root (holding sequences/XX/labels)."),
     predictions: Path = typer.Option(..., "--predictions", "-p",
                                      help="Prediction root (holding sequences/XX/predictions)."),
-    sequences: str = typer.Option(..., "--sequences", "-s", help="Comma-separated sequence ids, e.g. 08 or 00,01."),
+    sequences: str = typer.Option(..., "--sequences", "-s",
+                                  help="Comma-separated sequence ids, e.g. 08 or 00,01; A-B is a range (00-10)."),
     format: str = typer.Option("semantickitti", "--format", "-f",
                                help="semantickitti (the evaluate_mos config) or apollo."),
     frames: str | None = typer.Option(None, help="Score only frames START:STOP (stop exclusive), "
@@ -30,7 +31,7 @@ def score(
     wrong-length files."""
     from mos4d_bench.scoring.official import score_predictions
 
-    names = [s.strip() for s in sequences.split(",") if s.strip()]
+    names = sequence_ids(sequences)
     result = score_predictions(data, predictions, names, format=format, frames=parse_frames(frames))
     if as_json:
         print(json.dumps(result, indent=2))

@@ -10,7 +10,7 @@ from rich.console import Console
 from rich.table import Table
 
 from mos4d_bench.cli.app import app
-from mos4d_bench.cli.common import user_errors
+from mos4d_bench.cli.common import sequence_ids, user_errors
 
 console = Console(stderr=True)
 
@@ -28,7 +28,7 @@ def simulate(
     out: Path = typer.Argument(..., help="Dataset root to write (OUT/sequences/XX/...)."),
     domain: str = typer.Option("urban", help="World domain: urban (KITTI-like) or park (Apollo-like)."),
     sensor: str = typer.Option("hdl64", help="Sensor profile: hdl64, vlp16 or os128."),
-    sequences: str = typer.Option("00", help="Comma-separated sequence ids, e.g. 00,01."),
+    sequences: str = typer.Option("00", help="Comma-separated sequence ids, e.g. 00,01; A-B is a range (11-58)."),
     scans: int = typer.Option(200, help="Scans per sequence."),
     seed: int = typer.Option(0, help="Seed; the same seed and options give byte-identical files."),
     azimuth: int | None = typer.Option(2048, help="Azimuth steps per revolution (0: the profile's native count)."),
@@ -49,8 +49,8 @@ def simulate(
     from mos4d_bench.sim.raycast import CASTERS
     from mos4d_bench.sim.sensor import sensor_profile
 
-    ids = [s.strip() for s in sequences.split(",") if s.strip()]
     try:
+        ids = sequence_ids(sequences)
         get_domain(domain)
         get_traffic(traffic)
         sensor_profile(sensor, azimuth or None)

@@ -8,14 +8,9 @@ from pathlib import Path
 import typer
 
 from mos4d_bench.cli.app import app
-from mos4d_bench.cli.common import POSES_HELP, user_errors
+from mos4d_bench.cli.common import POSES_HELP, sequence_ids, user_errors
 from mos4d_bench.method import parse_value
 from mos4d_bench.training import TrainConfig, trainer
-
-
-def split_ids(text: str) -> list[str]:
-    """``"00,01, 02"`` -> ``["00", "01", "02"]``."""
-    return [s.strip() for s in text.split(",") if s.strip()]
 
 
 def parse_params(items: list[str]) -> dict:
@@ -44,7 +39,7 @@ def train(
     poses: str = typer.Option("file", "--poses", help=POSES_HELP),
 ) -> None:
     """Train METHOD; best weights go to OUT/best.pt with a model card OUT/best.md and .json."""
-    config = TrainConfig(method=method, data=data, train=split_ids(train_ids), val=split_ids(val_ids), out=out,
+    config = TrainConfig(method=method, data=data, train=sequence_ids(train_ids), val=sequence_ids(val_ids), out=out,
                          seed=seed, resume=resume, epochs=epochs, format=format, params=parse_params(param),
                          poses=poses)
     card = trainer(method)(config)

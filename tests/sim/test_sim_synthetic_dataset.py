@@ -63,3 +63,25 @@ def test_interrupted_generation_leaves_no_dataset(micro, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         synthetic.default_root("urban", "vlp16", preset="micro")
     assert not list((micro / "synthetic").glob("*"))
+
+
+def test_simulate_writes_a_presets_sequences_scan_for_scan_so_a_larger_split_holds_its_test_split(micro, tmp_path):
+    # synthetic-benchmark-large-v1 relies on this: `mos4d-bench simulate --sequences 11-58` with the
+    # default preset's length, seed and azimuth holds Table I's sequences 11-14 byte for byte.
+    from typer.testing import CliRunner
+
+    from mos4d_bench.cli import app
+
+    cached = synthetic.default_root("urban", "vlp16", preset="micro", progress=False)
+    params = synthetic.PRESETS["micro"]
+    res = CliRunner().invoke(app, ["simulate", str(tmp_path / "large"), "--sensor", "vlp16", "--sequences", "10-12",
+                                   "--scans", str(params["test_scans"]), "--azimuth", str(params["azimuth"]),
+                                   "--seed", str(params["seed"]), "-q"])
+    assert res.exit_code == 0, res.output
+    large = tmp_path / "large" / "sequences"
+    assert sorted(p.name for p in large.iterdir()) == ["10", "11", "12"]
+    for name in ("velodyne/000002.bin", "labels/000002.label", "poses.txt", "times.txt"):
+        assert (large / "11" / name).read_bytes() == (cached / "sequences" / "11" / name).read_bytes()
+    assert (large / "10" / "poses.txt").read_bytes() != (large / "11" / "poses.txt").read_bytes()
+    res = CliRunner().invoke(app, ["simulate", str(tmp_path / "bad"), "--sequences", "12-10", "-q"])
+    assert res.exit_code == 2 and "sequence range '12-10' runs backwards" in res.output
