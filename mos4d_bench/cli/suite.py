@@ -103,6 +103,11 @@ def suite_command(
 
     err = Console(stderr=True, soft_wrap=True)
     loaded = load_suite(find_suite(suite))
+    given = data if data is not None else loaded["dataset"].get("root")
+    if given is not None and not Path(given).expanduser().exists():
+        # Every cell would fail on it: one line instead (a suite's comment says how to get its data).
+        raise FileNotFoundError(f"{given}: no such dataset folder (suite {loaded['name']} v{loaded['version']}'s "
+                                f"{'--data' if data is not None else '[dataset] root'}; give --data ROOT)")
     if backend == "local" and (address or shared_fs):
         raise BackendError("--address and --shared-fs are for --backend ray")
     # The local backend is built by run_suite (it records runs to --rerun); others are checked here.
