@@ -9,6 +9,8 @@ import pytest
 from typer.testing import CliRunner
 
 from mos4d_bench.cli import app
+from mos4d_bench.cli.common import sequence_ids
+from mos4d_bench.datasets.synthetic import PRESETS
 from mos4d_bench.method import METHODS, Method, make_method, method_class
 from mos4d_bench.suites import SuiteError, expand_cells, load_suite, run_suite
 from mos4d_bench.suites.models import model_status, train_missing
@@ -221,6 +223,18 @@ def test_every_repository_suite_loads_and_expands(tmp_path):
     shift = load_suite(REPO / "suites" / "sensor-shift-v2.toml")
     assert shift["dataset"]["synthetic"] == {"domain": "urban", "sensor": "vlp16", "preset": "default"}
     assert [c["id"] for c in counts["sensor-shift-v2"]] == [c["id"] for c in counts["synthetic-benchmark-v2"]]
+    # Table I at benchmark size: Table I's very cells on 48 sequences, simulated by the command its comment gives
+    large, table1 = counts["synthetic-benchmark-large-v1"], counts["synthetic-benchmark-v2"]
+    assert [(c["id"], c["params"]) for c in large] == [(c["id"], c["params"]) for c in table1]
+    assert large[0]["dataset"]["sequences"] == [f"{i:02d}" for i in range(11, 59)]
+    text = (REPO / "suites" / "synthetic-benchmark-large-v1.toml").read_text()
+    command = next(line for line in text.splitlines() if "mos4d-bench simulate" in line).split()
+    option = dict(zip(command, command[1:]))
+    assert sequence_ids(option["--sequences"]) == large[0]["dataset"]["sequences"]
+    assert int(option["--scans"]) == PRESETS["default"]["test_scans"] and option["--seed"] == "0"
+    assert option["--azimuth"] == "0" and PRESETS["default"]["azimuth"] is None  # both: the sensor's native count
+    assert command[command.index("simulate") + 1] == load_suite(REPO / "suites" / "synthetic-benchmark-large-v1.toml")[
+        "dataset"]["root"]
 
 
 def test_cli_train_missing_and_bad_backends(setup):
@@ -235,6 +249,8 @@ def test_cli_train_missing_and_bad_backends(setup):
     assert res.exit_code == 2 and "unknown backend 'nope'" in res.output
     res = runner.invoke(app, ["suite", str(path), "--out", str(tmp / "cli"), "--address", "x:1"])
     assert res.exit_code == 2 and "for --backend ray" in res.output
+    res = runner.invoke(app, ["suite", str(path), "--out", str(tmp / "cli"), "--data", str(tmp / "nowhere")])
+    assert res.exit_code == 2 and f"{tmp / 'nowhere'}: no such dataset folder" in res.output.replace("\n", "")
 
 
 def test_cli_cells_runs_a_part_of_a_suite_and_trains_only_its_models(setup):
