@@ -14,10 +14,9 @@ from pathlib import Path
 import numpy as np
 import typer
 from rich.console import Console
-from rich.markup import escape
 
 from mos4d_bench.cli.app import app
-from mos4d_bench.cli.common import POSES_HELP, parse_frames, reader_options
+from mos4d_bench.cli.common import POSES_HELP, fail, parse_frames, reader_options
 from mos4d_bench.datasets import DATASETS, Sequence, open_sequence
 from mos4d_bench.datasets.poses import describe
 from mos4d_bench.datasets.writer import SequenceWriter
@@ -82,7 +81,6 @@ def convert(
                             **reader_options(topic))
         final = convert_sequence(seq, out, sequence, progress=True)
     except (ValueError, ImportError, OSError) as exc:  # DatasetError is a ValueError: one line, no traceback
-        console.print(f"[red]error:[/red] {escape(str(exc))}", highlight=False)
-        raise typer.Exit(2) from None
+        fail(str(exc))
     console.print(f"wrote {len(seq)} scans of {format} {seq.name} to {final} "
                   f"(poses: {describe(seq.provenance.get('pose_source'))})", markup=False, highlight=False)

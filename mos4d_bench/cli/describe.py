@@ -10,6 +10,7 @@ from rich.console import Console
 from rich.table import Table
 
 from mos4d_bench.cli.app import app
+from mos4d_bench.cli.common import fail
 
 
 def settings_with_sources(spec: str) -> tuple[Any, list[dict[str, Any]]]:
@@ -35,12 +36,10 @@ def describe(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object instead of a table."),
 ) -> None:
     """Print a method's effective settings and the source of each (user, weights, default, sequence)."""
-    err = Console(stderr=True, soft_wrap=True)
     try:
         method, rows = settings_with_sources(spec)
     except ValueError as exc:  # bad parameters, unreadable or contradicting weights: one line
-        err.print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(2) from None
+        fail(str(exc))
     extra = {"horizon": int(method.horizon), "needs_poses": bool(method.needs_poses), "oracle": bool(method.oracle)}
     if as_json:
         print(json.dumps({"method": method.name, "settings": rows, **extra}, indent=2, default=str))

@@ -9,7 +9,7 @@ import typer
 from rich.console import Console
 
 from mos4d_bench.cli.app import app
-from mos4d_bench.cli.common import parse_frames
+from mos4d_bench.cli.common import fail, parse_frames
 from mos4d_bench.datasets import DATASETS
 
 console = Console(stderr=True, soft_wrap=True)
@@ -48,8 +48,7 @@ def realism(
                 seq2 = sequence2 or sequence
                 columns.append(Column(f"{other} {seq2}", measure_dataset(other, seq2, format2 or format, window)))
     except (ValueError, OSError) as exc:  # a bad root, sequence or file: the message names it
-        console.print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(2) from None
+        fail(str(exc))
     text = markdown(columns)
     if out is not None:
         from mos4d_bench.realism.plots import write_all

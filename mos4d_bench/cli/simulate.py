@@ -10,7 +10,7 @@ from rich.console import Console
 from rich.table import Table
 
 from mos4d_bench.cli.app import app
-from mos4d_bench.cli.common import sequence_ids, user_errors
+from mos4d_bench.cli.common import fail, sequence_ids, user_errors
 
 console = Console(stderr=True)
 
@@ -59,8 +59,7 @@ def simulate(
         if scans < 1 or agent_density < 0 or not ids:
             raise ValueError("need --scans >= 1, --agent-density >= 0 and at least one sequence id")
     except ValueError as exc:
-        console.print(f"[red]{exc}[/red]")
-        raise typer.Exit(2) from None
+        fail(str(exc))
     root = run_simulation(out, domain=domain, sensor=sensor, sequences=ids, n_scans=scans, seed=seed,
                           azimuth=azimuth or None, pose_noise=pose_noise, agent_density=agent_density,
                           progress=not quiet, caster=caster, traffic=traffic)
@@ -96,8 +95,7 @@ def sim_preview(
 
     seq = open_sequence(root, sequence)
     if not seq.has_labels:
-        console.print(f"[red]{root} sequence {sequence} has no labels to colour by[/red]")
-        raise typer.Exit(2)
+        fail(f"{root} sequence {sequence} has no labels to colour by")
     chosen = [int(s) for s in scans.split(",")] if scans else None
     for path in write_preview(seq, out or Path(root) / "preview", chosen):
         print(path)

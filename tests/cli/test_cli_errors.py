@@ -138,3 +138,22 @@ def test_piped_runs_print_progress_lines(root, tmp_path):
     res = subprocess.run([sys.executable, "-m", "mos4d_bench", "run", "--method", "static", "--data", str(root),
                           "--out", str(tmp_path / "o")], capture_output=True, text=True, check=True)
     assert "static on 00 4/4" in res.stderr
+
+
+def test_every_command_says_bad_input_on_stderr_the_same_way(root, tmp_path):
+    """simulate, sim-preview, realism, describe and convert print their one line like the rest: on stderr, as error:."""
+    unlabeled = tmp_path / "unlabeled"
+    with SequenceWriter(unlabeled, "00") as writer:
+        writer.add(np.zeros((10, 3), np.float32), np.eye(4), 0.0)
+    cases = [
+        (["simulate", str(tmp_path / "w"), "--domain", "moon"], "unknown domain"),
+        (["simulate", str(tmp_path / "w"), "--sequences", "12-10"], "sequence range '12-10' runs backwards"),
+        (["sim-preview", str(unlabeled), "--sequence", "00"], "has no labels to colour by"),
+        (["realism", str(tmp_path / "nowhere")], "nowhere"),
+        (["describe", "nosuch"], "unknown method 'nosuch'"),
+        (["convert", str(tmp_path / "nowhere"), "-f", "semantickitti", "-o", str(tmp_path / "out"), "-s", "00"], "nowhere"),
+    ]
+    for args, expected in cases:
+        result = runner.invoke(app, args)
+        one_error_line(result, expected)
+        assert result.stdout == "" and result.stderr.startswith("error:"), (args, result.stdout, result.stderr)
