@@ -151,7 +151,8 @@ def test_every_command_says_bad_input_on_stderr_the_same_way(root, tmp_path):
         (["sim-preview", str(unlabeled), "--sequence", "00"], "has no labels to colour by"),
         (["realism", str(tmp_path / "nowhere")], "nowhere"),
         (["describe", "nosuch"], "unknown method 'nosuch'"),
-        (["convert", str(tmp_path / "nowhere"), "-f", "semantickitti", "-o", str(tmp_path / "out"), "-s", "00"], "nowhere"),
+        (["convert", str(tmp_path / "nowhere"), "-f", "semantickitti", "-o", str(tmp_path / "out"), "-s", "00"],
+         "nowhere"),
     ]
     for args, expected in cases:
         result = runner.invoke(app, args)
