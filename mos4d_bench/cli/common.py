@@ -47,6 +47,18 @@ def user_errors(command: Callable[..., Any]) -> Callable[..., Any]:
     return wrapped
 
 
+def table_console() -> Console:
+    """The console tables print on: a terminal's own width; piped or redirected, wide enough for a whole row.
+
+    Rich gives a non-terminal 80 columns, which cut a leaderboard's headers to ``iou_f…`` in a CI log or a
+    file; ``COLUMNS`` still wins where it is set.
+    """
+    console = Console()
+    if console.is_terminal or "COLUMNS" in os.environ:
+        return console
+    return Console(width=200)
+
+
 def sequence_ids(text: str) -> list[str]:
     """Comma-separated sequence ids, where ``A-B`` (digits) is every id from A to B, as wide as A.
 

@@ -8,7 +8,7 @@ import typer
 from rich.console import Console
 
 from mos4d_bench.cli.app import app
-from mos4d_bench.cli.common import user_errors
+from mos4d_bench.cli.common import table_console, user_errors
 from mos4d_bench.cli.suite import leaderboard_table, run_with_progress
 
 
@@ -65,5 +65,6 @@ def demo(
         logger.close()
     split = (f"test split; the shipped weights were trained on {', '.join(SPLITS['train'])} and chosen on "
              f"{', '.join(SPLITS['val'])}")
-    Console().print(leaderboard_table(board, f"demo: synthetic urban {preset}, sequence {sequences[0]} ({split})"))
+    title = f"demo: synthetic urban {preset}, sequence {sequences[0]} ({split})"
+    table_console().print(leaderboard_table(board, title))
     console.print(f"wrote {out / 'leaderboard.md'}" + (f" and {out / 'demo.rrd'}" if rerun else ""))

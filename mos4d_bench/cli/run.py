@@ -9,7 +9,15 @@ from rich.console import Console
 from rich.table import Table
 
 from mos4d_bench.cli.app import app
-from mos4d_bench.cli.common import DATA_HELP, FORMAT_HELP, POSES_HELP, open_data, reader_options, user_errors
+from mos4d_bench.cli.common import (
+    DATA_HELP,
+    FORMAT_HELP,
+    POSES_HELP,
+    open_data,
+    reader_options,
+    table_console,
+    user_errors,
+)
 from mos4d_bench.datasets.poses import describe
 from mos4d_bench.progress import Progress
 
@@ -76,7 +84,7 @@ def run(
                                    on_step=lambda done, total: bar.update(done), capture=capture)
     finally:
         logger.close()
-    Console().print(summary_table(summary, f"{seq.provenance['format']} {seq.name} -> {out}"))
+    table_console().print(summary_table(summary, f"{seq.provenance['format']} {seq.name} -> {out}"))
     if capture is not None:
         for path in write_run_plots(summary, capture.done(), out):
             Console().print(f"wrote {path}")

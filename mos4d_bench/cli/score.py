@@ -6,11 +6,10 @@ import json
 from pathlib import Path
 
 import typer
-from rich.console import Console
 from rich.table import Table
 
 from mos4d_bench.cli.app import app
-from mos4d_bench.cli.common import parse_frames, sequence_ids, user_errors
+from mos4d_bench.cli.common import parse_frames, sequence_ids, table_console, user_errors
 
 
 @app.command()
@@ -43,4 +42,4 @@ def score(
         table.add_row(s["sequence"], str(s["n_scans"]), str(s["tp"]), str(s["fp"]), str(s["fn"]), f"{s['iou']:.4f}")
     table.add_row("total", str(result["n_scans"]), str(result["tp"]), str(result["fp"]), str(result["fn"]),
                   f"{result['iou']:.4f}", style="bold")
-    Console().print(table)
+    table_console().print(table)

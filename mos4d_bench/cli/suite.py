@@ -11,7 +11,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from mos4d_bench.cli.app import app
-from mos4d_bench.cli.common import user_errors
+from mos4d_bench.cli.common import table_console, user_errors
 from mos4d_bench.progress import Progress
 
 SHOWN = ("rank", "cell", "iou_final", "iou_online", "precision", "recall", "latency_ms_p50", "hz", "status")
@@ -120,7 +120,8 @@ def suite_command(
                                   only=only)
     finally:
         logger.close()
-    Console().print(leaderboard_table(board, f"{loaded['name']} v{loaded['version']} -> {out / 'leaderboard.md'}"))
+    title = f"{loaded['name']} v{loaded['version']} -> {out / 'leaderboard.md'}"
+    table_console().print(leaderboard_table(board, title))
     failed, waiting = int((board["status"] == "failed").sum()), int((board["status"] == "not run").sum())
     if failed:
         Console(stderr=True).print(f"[red]{failed} cell(s) failed; tracebacks in their error.json[/red]")

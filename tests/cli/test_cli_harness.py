@@ -42,6 +42,8 @@ def test_suite_command_in_a_process_pool_then_resumes(tmp_path):
     res = runner.invoke(app, args)
     assert res.exit_code == 0, res.output
     assert (tmp_path / "s" / "leaderboard.md").read_text().count("| ok |") == 4
+    # Piped (as in CI or `> log`), the table keeps whole headers and cells: not cut to 80 columns
+    assert all(name in res.output for name in ("iou_final", "iou_online", "precision", "latency_ms_p50"))
     assert "/suite/final_iou" in {c.entity_path for c in RrdReader(tmp_path / "s.rrd").stream().to_chunks()}
     again = runner.invoke(app, args[:-2])
     assert again.exit_code == 0 and "oracle" in again.output
