@@ -49,6 +49,8 @@ def leaderboard_command(
     err = Console(stderr=True, soft_wrap=True)
     names = [s.strip() for s in suites.split(",") if s.strip()] if suites else None
     if check:
+        if not out.is_dir():  # not a leaderboard without tables: a wrong folder (or the wrong working directory)
+            raise ValueError(f"{out}: no such leaderboard folder (give --out, or run from the repository root)")
         problems = check_tables(out, names, suites_dir)
         for line in problems:
             typer.echo(line)

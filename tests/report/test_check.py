@@ -101,3 +101,12 @@ def test_a_row_whose_model_has_no_weights_says_needs_training_and_stays_green_un
     weights.write_bytes(b"now there are weights")  # the row is out of date once they exist
     red = CliRunner().invoke(app, ["leaderboard", *common, "--check"])
     assert red.exit_code == 1 and "mine-v1/mos4d: its models have weights now" in red.output
+
+
+def test_check_from_a_folder_without_a_leaderboard_says_so_in_one_line(tmp_path):
+    """Run outside the repository (or with a mistyped --out), --check names the folder instead of calling
+    every table missing."""
+    res = CliRunner().invoke(app, ["leaderboard", "--check", "--out", str(tmp_path / "nowhere")])
+    assert res.exit_code == 2 and "Traceback" not in res.output
+    assert f"{tmp_path / 'nowhere'}: no such leaderboard folder" in res.output.replace("\n", "")
+    assert "no committed table" not in res.output
