@@ -49,17 +49,15 @@ def simulate(
     from mos4d_bench.sim.raycast import CASTERS
     from mos4d_bench.sim.sensor import sensor_profile
 
-    try:
-        ids = sequence_ids(sequences)
-        get_domain(domain)
-        get_traffic(traffic)
-        sensor_profile(sensor, azimuth or None)
-        if caster not in CASTERS:
-            raise ValueError(f"unknown caster {caster!r}; known: {', '.join(CASTERS)}")
-        if scans < 1 or agent_density < 0 or not ids:
-            raise ValueError("need --scans >= 1, --agent-density >= 0 and at least one sequence id")
-    except ValueError as exc:
-        fail(str(exc))
+    # Every setting is checked before anything is simulated; @user_errors makes a bad one one line, exit 2.
+    ids = sequence_ids(sequences)
+    get_domain(domain)
+    get_traffic(traffic)
+    sensor_profile(sensor, azimuth or None)
+    if caster not in CASTERS:
+        raise ValueError(f"unknown caster {caster!r}; known: {', '.join(CASTERS)}")
+    if scans < 1 or agent_density < 0 or not ids:
+        raise ValueError("need --scans >= 1, --agent-density >= 0 and at least one sequence id")
     root = run_simulation(out, domain=domain, sensor=sensor, sequences=ids, n_scans=scans, seed=seed,
                           azimuth=azimuth or None, pose_noise=pose_noise, agent_density=agent_density,
                           progress=not quiet, caster=caster, traffic=traffic)
