@@ -27,7 +27,7 @@ from mos4d_bench.runner import run
 from mos4d_bench.scoring.submission import write_submission_zip
 from mos4d_bench.suites.files import sequence_frames, slug
 from mos4d_bench.suites.identity import cell_state, method_params, same_config
-from mos4d_bench.suites.models import missing_models
+from mos4d_bench.suites.models import missing_models, shown_path
 from mos4d_bench.suites.restore import RESTORED_COUNTS
 
 
@@ -165,16 +165,36 @@ def stale_error(state: str, commit: str) -> str | None:
     return None if state == "ok" else f"stale: code or weights changed since it ran (commit {commit[:10]})"
 
 
+def ran_identity(fingerprint: dict[str, Any]) -> dict[str, Any]:
+    """The fingerprint a row's numbers were made under, whole and in parts: ``ran_code`` (the code's) and
+    ``ran_inputs`` (its weights and folders), so that ``leaderboard --check`` can tell a cell whose code alone
+    moved (revalidate it) from one whose inputs changed (re-run it)."""
+    inputs = {"weights": fingerprint.get("weights") or [], "folders": fingerprint.get("folders") or []}
+    return {"ran_fingerprint": fingerprint.get("sha256"), "ran_code": fingerprint.get("code"),
+            "ran_inputs": json.dumps(inputs, sort_keys=True)}
+
+
+def shown_params(value: Any) -> Any:
+    """Parameters as a table shows them: absolute paths inside the working directory made relative (a
+    table travels between checkouts; restoring compares paths by file name, the fingerprint by content)."""
+    if isinstance(value, dict):
+        return {k: shown_params(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [shown_params(v) for v in value]
+    return shown_path(value) if isinstance(value, str) and value.startswith("/") else value
+
+
 def cell_row(cell: dict[str, Any]) -> dict[str, Any]:
     """The cell's leaderboard row, from its summary or its error record."""
-    base = {"cell": cell["id"], "method": cell["method"], "params": json.dumps(cell["params"], sort_keys=True),
+    base = {"cell": cell["id"], "method": cell["method"], "params": json.dumps(shown_params(cell["params"]),
+                                                                               sort_keys=True),
             "role": cell.get("role"), "fingerprint": (cell.get("fingerprint") or {}).get("sha256")}
     cell_dir = Path(cell["dir"])
     state, s = cell_state(cell)
     if s is not None and s.get("restored"):  # taken back from a committed table (mos4d_bench.suites.restore)
         return {**base, **s["restored"]["figures"], "status": state,
                 "error": stale_error(state, s["restored"].get("commit") or "unknown"),
-                "ran_fingerprint": s["cell"]["fingerprint"]["sha256"]}
+                **ran_identity(s["cell"]["fingerprint"])}
     if s is not None:  # ok, or stale: the numbers of older code, shown as such with the commit they ran at
         keys = ("iou_final", "iou_online", "precision", "recall", "f1", "latency_ms_p50", "latency_ms_p99", "hz",
                 "cpu_ms_p50", "cpu_ms_mean", "peak_rss_mb", "n_scans")
@@ -191,8 +211,8 @@ def cell_row(cell: dict[str, Any]) -> dict[str, Any]:
         return {**base, "settings": json.dumps(settings, sort_keys=True), "oracle": s["method"]["oracle"],
                 **imported, **figures,
                 **pose_columns(s.get("datasets") or [s.get("dataset")]), "status": state,
-                "error": error, "commit": commit[:10], "ran_fingerprint": ((s.get("cell") or {}).get("fingerprint")
-                                                                          or {}).get("sha256")}
+                "error": error, "commit": commit[:10],
+                **ran_identity((s.get("cell") or {}).get("fingerprint") or {})}
     try:
         cls = method_class(cell["method"])
         oracle, imported = bool(getattr(cls, "oracle", False)), bool(getattr(cls, "imported", False))

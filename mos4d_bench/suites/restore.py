@@ -26,12 +26,13 @@ from mos4d_bench.suites.files import expand_cells
 RESTORED_COUNTS = "counts.csv.gz"  # a restored cell's per-scan counts (intervals.COUNT_COLUMNS)
 # Columns of a table that are not a cell's own figures: its identity, or derived when the table is written.
 DERIVED = ("rank", "cell", "method", "params", "role", "fingerprint", "status", "error", "ran_fingerprint",
+           "ran_code", "ran_inputs",
            "iou_final_lo", "iou_final_hi", "iou_online_lo", "iou_online_hi")
 
 
 # Columns read as text whatever they hold (a commit or fingerprint of digits only is not a number).
-TEXT = ("cell", "method", "params", "role", "fingerprint", "ran_fingerprint", "commit", "settings", "pose_source",
-        "status", "error")
+TEXT = ("cell", "method", "params", "role", "fingerprint", "ran_fingerprint", "ran_code", "ran_inputs", "commit",
+        "settings", "pose_source", "status", "error")
 
 
 def comparable(value: Any) -> Any:
