@@ -35,6 +35,8 @@ class MovableMethod(Method):
     name = "movable"
     oracle = True
 
+    context = 0
+
     def __init__(self, ids: str | int | None = None) -> None:
         if ids is None:
             chosen = (*MOVABLE_CLASSES.values(), *MOVING_IDS)

@@ -21,6 +21,8 @@ class OracleMethod(Method):
     name = "oracle"
     oracle = True
 
+    context = 0
+
     def __init__(self) -> None:
         self._labels: np.ndarray | None = None
 

@@ -65,6 +65,8 @@ class PredictionsMethod(Method):
     timed = False
     imported = True
 
+    context = 0  # each scan's labels are read from its own files
+
     def __init__(self, dir: str | None = None, revised: str | None = None, format: str | None = None) -> None:
         if not dir:
             raise ValueError("predictions: needs dir=PRED, the folder holding sequences/XX/predictions/NNNNNN.label")

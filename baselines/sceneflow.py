@@ -104,6 +104,7 @@ class SceneFlowMethod(Method):
         self.workers = int(workers)
         self.scan_period = 0.1
         self._prev: tuple[cKDTree, np.ndarray, np.ndarray, float] | None = None
+        self.context = 1  # speeds against the scan before
 
     def params(self) -> dict[str, Any]:
         return {"v_th": self.v_th, "refine": self.refine, "cluster_cell": self.cluster_cell,

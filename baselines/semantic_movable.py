@@ -11,7 +11,8 @@ Unlike the ``movable`` oracle, the classes are predicted, not read from the grou
   frame number and checked like ``score`` checks MOS predictions (missing file, wrong length,
   an id SemanticKITTI does not define: one line naming the file). Imported: latency not measured.
 - ``semantic-movable:weights=FILE`` runs a SalsaNext semantic model
-  (:mod:`mos4d_bench.baselines.semantic_salsanext`), when that module is present;
+  (:mod:`mos4d_bench.baselines.semantic_salsanext`): a folder, or a shipped one by name; plain
+  ``semantic-movable`` runs the shipped :data:`DEFAULT_WEIGHTS` (Table I's row);
   ``mos4d-bench train semantic-movable`` trains one (:mod:`mos4d_bench.baselines.semantic_train`), and
   shipped model folders live in :data:`WEIGHTS_DIR` (``baselines/weights/``).
 """
@@ -28,9 +29,11 @@ from mos4d_bench.baselines.predictions import PredictionFolder
 from mos4d_bench.method import Method, SequenceInfo
 from mos4d_bench.realism.classes import LABEL_NAMES
 from mos4d_bench.types import StepOutput
+from mos4d_bench.weights import shipped_names, shipped_weights
 
 DEFAULT_IDS = tuple(sorted({*MOVABLE_CLASSES.values(), *MOVING_IDS}))
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"  # shipped model folders (a models file's `shipped`)
+DEFAULT_WEIGHTS = WEIGHTS_DIR / "salsanext_semantic_urban"  # semantic-urban, Table I's "SalsaNext (movable classes)"
 
 
 def semantic_ids_table() -> np.ndarray:
@@ -57,7 +60,8 @@ class SemanticMovableMethod(Method):
 
     Args:
         dir: a semantic prediction root (holding ``sequences/XX/predictions/NNNNNN.label``, raw ids).
-        weights: a SalsaNext semantic model (see :mod:`mos4d_bench.baselines.semantic_salsanext`).
+        weights: a SalsaNext semantic model folder (see :mod:`mos4d_bench.baselines.semantic_salsanext`), or
+            a shipped one by name (default, without ``dir``: :data:`DEFAULT_WEIGHTS`).
         ids: raw semantic ids called moving, ``+``-separated; default the movable classes and moving ids.
         options: the semantic model's settings (projection, kNN), with ``weights`` only.
     """
@@ -65,11 +69,13 @@ class SemanticMovableMethod(Method):
     name = "semantic-movable"
     trainer = "mos4d_bench.baselines.semantic_train:train"
 
+    context = 0  # one scan's classes; nothing carries over
+
     def __init__(self, dir: str | None = None, weights: str | None = None, ids: str | int | None = None,
                  **options: Any) -> None:
-        if bool(dir) == bool(weights):
+        if dir and weights:
             raise ValueError("semantic-movable: give dir=PRED (imported semantic labels, raw SemanticKITTI ids) "
-                             "or weights=FILE (a SalsaNext semantic model), one of them")
+                             "or weights=FOLDER (a SalsaNext semantic model), not both")
         if dir and options:
             raise ValueError(f"semantic-movable: {', '.join(sorted(options))} only apply with weights=FILE")
         self.ids = parse_ids(ids)
@@ -84,9 +90,16 @@ class SemanticMovableMethod(Method):
         else:
             from mos4d_bench.baselines.semantic_salsanext import SemanticSalsaNext
 
-            self.model = SemanticSalsaNext(weights, **options)
+            self.model = SemanticSalsaNext(shipped_weights(weights, WEIGHTS_DIR, suffixes=()) if weights
+                                           else DEFAULT_WEIGHTS, **options)
+            if not weights:
+                self.model.sources["weights"] = "default"
             self.device = self.model.device
         self._folder: PredictionFolder | None = None
+
+    @classmethod
+    def shipped(cls) -> list[str]:
+        return shipped_names(WEIGHTS_DIR, "salsanext*")
 
     def params(self) -> dict[str, Any]:
         source = {"dir": str(self.dir)} if self.dir is not None else self.model.params()

@@ -19,6 +19,7 @@ class StaticMethod(Method):
     """Every point static: the score a method gets for doing nothing."""
 
     name = "static"
+    context = 0
 
     def step(self, observation: dict[str, Any]) -> StepOutput:
         return StepOutput(np.zeros(len(observation["points"]), dtype=np.float32))
@@ -33,6 +34,7 @@ class RandomMethod(Method):
     """
 
     name = "random"
+    # context stays None: a scan's draws depend on how many were drawn since reset.
 
     def __init__(self, p: float = 0.5, seed: int = 0) -> None:
         if not 0.0 <= float(p) <= 1.0:

@@ -69,6 +69,11 @@ class Method:
         timed: False for methods whose step does not compute the labels (replayed imported
             predictions): the runner does not time them, and their latency is reported as not measured.
         imported: True for methods that replay labels computed outside the harness; tables mark them.
+        context: how many scans before a scan its scores (and its later revisions) depend on; None when
+            they may depend on every scan since ``reset`` (a generator drawn on from the start, a map).
+            A replay started ``context`` scans early then gives what a replay from the sequence's start
+            gives (:meth:`replay_from`), which lets a cell be revalidated on a few scans
+            (:mod:`mos4d_bench.suites.revalidate`); tests hold every method to what it declares.
     """
 
     name: str = "method"
@@ -80,6 +85,18 @@ class Method:
     deterministic: bool = True
     timed: bool = True
     imported: bool = False
+    context: int | None = None
+
+    def replay_from(self, position: int) -> int:
+        """The latest position from which a replay (a fresh ``reset``, then every scan in order) gives the
+        scores and revisions of the scan at ``position``, and of every later one, exactly as a replay from
+        the sequence's start does. 0 when the method does not declare its :attr:`context`."""
+        return 0 if self.context is None else max(0, position - int(self.context))
+
+    @classmethod
+    def shipped(cls) -> list[str]:
+        """The models shipped with the package that ``weights=NAME`` takes by name (none for most methods)."""
+        return []
 
     def params(self) -> dict[str, Any]:
         """The parameters that define this instance (recorded with every result)."""

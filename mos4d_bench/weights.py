@@ -36,6 +36,24 @@ class WeightsNotFoundError(WeightsError, FileNotFoundError):
     """A weights file that does not exist."""
 
 
+def shipped_names(folder: Path, pattern: str = "*.pt") -> list[str]:
+    """The models shipped in ``folder`` (file or folder names), what ``weights=NAME`` accepts."""
+    return sorted(p.name for p in Path(folder).glob(pattern))
+
+
+def shipped_weights(name: str | Path, folder: Path, suffixes: tuple[str, ...] = (".pt",)) -> str:
+    """``weights=NAME``: the path as given when it exists or names a folder; else the model shipped in
+    ``folder`` by its file name or stem (``mos4d_urban_long``, ``mos4d_urban_long.pt``), else as given (the
+    reader then says it is missing)."""
+    path = Path(str(name)).expanduser()
+    if path.exists() or len(path.parts) != 1:
+        return str(name)
+    for candidate in (folder / path.name, *(folder / f"{path.name}{suffix}" for suffix in suffixes)):
+        if candidate.exists():
+            return str(candidate)
+    return str(name)
+
+
 # ------------------------------------------------------------------ the restricted reader
 
 

@@ -35,10 +35,11 @@ from mos4d_bench.baselines.lmnet.release import LMNetWeights, from_bundle, read_
 from mos4d_bench.baselines.lmnet.residuals import Normalisation, ResidualHistory, base_channels, normalise
 from mos4d_bench.method import Method, SequenceInfo, parse_value
 from mos4d_bench.types import StepOutput
-from mos4d_bench.weights import WeightsError, WeightsNotFoundError, resolve_settings
+from mos4d_bench.weights import WeightsError, WeightsNotFoundError, resolve_settings, shipped_names, shipped_weights
 
 WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
-DEFAULT_WEIGHTS = WEIGHTS_DIR / "lmnet_urban.pt"
+# Table I's model (lmnet-urban-long in suites/common/models-synthetic-v2.toml): a plain `lmnet` is its row.
+DEFAULT_WEIGHTS = WEIGHTS_DIR / "lmnet_urban_long.pt"
 TRAIN_COMMAND = ("mos4d-bench train lmnet --data default --format synthetic --train 00,01,02,03 --val 08 "
                  "--out runs/lmnet --seed 0")
 DEFAULTS: dict[str, Any] = {
@@ -51,12 +52,14 @@ TRAINED = ("n_residuals", "convention", *GEOMETRY)
 
 
 def load_weights(path: str | Path) -> LMNetWeights:
-    """Read a weights file or a LiDAR-MOS model folder, naming the train command when it is missing."""
-    if not Path(path).exists():
+    """Read a weights file, a LiDAR-MOS model folder or a shipped model by name, naming the shipped ones and
+    the train command when it is missing."""
+    found = shipped_weights(path, WEIGHTS_DIR)
+    if not Path(found).exists():
         raise WeightsNotFoundError(
-            f"lmnet weights {path} not found; train them with `{TRAIN_COMMAND}` and pass weights=runs/lmnet/best.pt "
-            f"(or a LiDAR-MOS model folder)")
-    return read_weights(path)
+            f"lmnet weights {path} not found (shipped: {', '.join(shipped_names(WEIGHTS_DIR, 'lmnet*.pt'))}); "
+            f"or train them with `{TRAIN_COMMAND}` and pass weights=runs/lmnet/best.pt (or a LiDAR-MOS model folder)")
+    return read_weights(found)
 
 
 def build_network(config: dict[str, Any]) -> RangeNet:
@@ -108,7 +111,7 @@ class LMNetMethod(Method):
         if isinstance(weights, LMNetWeights):
             self.loaded, self.weights = weights, str(weights.path)
         else:
-            self.weights = str(weights) if weights else str(DEFAULT_WEIGHTS)
+            self.weights = shipped_weights(weights, WEIGHTS_DIR) if weights else str(DEFAULT_WEIGHTS)
             self.loaded = load_weights(self.weights)
         self.strict = _bool(strict)
         user = {"H": H, "W": W, "fov_up": fov_up, "fov_down": fov_down, "n_residuals": n_residuals,
@@ -131,6 +134,7 @@ class LMNetMethod(Method):
                 self.sources[key] = "sequence"
         self.geometry = {key: values[key] for key in GEOMETRY}
         self.n_residuals = int(values["n_residuals"])
+        self.context = self.n_residuals  # residual images against the last n_residuals scans
         self.range_limits = (float(values["min_range"]), float(values["max_range"]))
         self.knn = {"k": int(values["k"]), "search": int(values["search"]), "sigma": float(values["sigma"]),
                     "cutoff": float(values["cutoff"])} if _bool(values["knn"]) else None
@@ -145,6 +149,10 @@ class LMNetMethod(Method):
     def available(cls) -> bool:
         """Whether the shipped weights are present."""
         return DEFAULT_WEIGHTS.is_file()
+
+    @classmethod
+    def shipped(cls) -> list[str]:
+        return shipped_names(WEIGHTS_DIR, "lmnet*.pt")
 
     @classmethod
     def from_bundle(cls, bundle: dict[str, Any], **params: Any) -> LMNetMethod:

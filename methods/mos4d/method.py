@@ -29,19 +29,23 @@ from mos4d_bench.methods.mos4d.network import MinkUNet14, voxelize
 from mos4d_bench.methods.mos4d.settings import PAPER, TRAINED, Mos4dWeights, read_weights
 from mos4d_bench.methods.mos4d.window import ScanBuffer
 from mos4d_bench.types import StepOutput
-from mos4d_bench.weights import WeightsNotFoundError, resolve_settings
+from mos4d_bench.weights import WeightsNotFoundError, resolve_settings, shipped_names, shipped_weights
 
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
-DEFAULT_WEIGHTS = WEIGHTS_DIR / "mos4d_urban.pt"
+# Table I's model (mos4d-urban-long in suites/common/models-synthetic-v2.toml): a plain `mos4d` is its row.
+DEFAULT_WEIGHTS = WEIGHTS_DIR / "mos4d_urban_long.pt"
 TRAIN_HINT = "mos4d-bench train mos4d --data ROOT --out DIR (see methods/mos4d/weights/README.md)"
 
 
 def load_weights(path: str | Path) -> Mos4dWeights:
-    """Read a weights file (any format :func:`read_weights` knows), naming the train command when it is missing."""
+    """Read a weights file (any format :func:`read_weights` knows) or a shipped model by name, naming the
+    shipped ones and the train command when it is missing."""
     try:
-        return read_weights(path)
+        return read_weights(shipped_weights(path, WEIGHTS_DIR))
     except WeightsNotFoundError:
-        raise WeightsNotFoundError(f"mos4d: weights {path} not found; train them with `{TRAIN_HINT}`") from None
+        raise WeightsNotFoundError(f"mos4d: weights {path} not found (shipped: "
+                                   f"{', '.join(shipped_names(WEIGHTS_DIR))}); or train them with "
+                                   f"`{TRAIN_HINT}`") from None
 
 
 def load_model(path: str | Path, device: str = "cpu") -> tuple[MinkUNet14, dict[str, Any]]:
@@ -95,7 +99,7 @@ class Mos4dMethod(Method):
                  min_range: float | None = None, max_range: float | None = None, voxel_size: float | None = None,
                  strict: bool = True, scan_period: float = 0.1, device: str = "cpu", threads: int | None = None,
                  cache: str | None = None) -> None:
-        self.weights = str(weights) if weights else str(DEFAULT_WEIGHTS)
+        self.weights = shipped_weights(weights, WEIGHTS_DIR) if weights else str(DEFAULT_WEIGHTS)
         self.loaded = load_weights(self.weights)
         self.strict = as_bool(strict)
         user = {"n_scans": n_scans, "dt": dt, "voxel_size": voxel_size, "prior": prior, "strategy": strategy,
@@ -116,6 +120,8 @@ class Mos4dMethod(Method):
         self.device = device
         self.skip = max(1, round(self.dt / self.scan_period))
         self.horizon = 0 if self.strategy == "online" else (self.n_scans - 1) * self.skip
+        # A window reaches (n_scans - 1) * skip scans back; a scan's belief gathers windows from itself on.
+        self.context = (self.n_scans - 1) * self.skip
         self.needs_poses = self.poses
         self.filter = BayesFilter(self.prior, self.strategy)  # validates prior and strategy
         if threads:
@@ -130,6 +136,19 @@ class Mos4dMethod(Method):
     @classmethod
     def available(cls) -> bool:
         return DEFAULT_WEIGHTS.is_file()
+
+    @classmethod
+    def shipped(cls) -> list[str]:
+        return shipped_names(WEIGHTS_DIR)
+
+    def replay_from(self, position: int) -> int:
+        """``window`` revises once per period of steps counted from reset: a replay must keep that phase, and
+        start early enough for the scan's own (online) window."""
+        start = super().replay_from(position)
+        if self.strategy == "window":
+            period = (self.n_scans - 1) * self.skip + 1
+            return start - start % period
+        return start
 
     def params(self) -> dict[str, Any]:
         return {"n_scans": self.n_scans, "dt": self.dt, "prior": self.prior, "weights": self.weights,

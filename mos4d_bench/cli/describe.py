@@ -41,8 +41,10 @@ def describe(
     except ValueError as exc:  # bad parameters, unreadable or contradicting weights: one line
         fail(str(exc))
     extra = {"horizon": int(method.horizon), "needs_poses": bool(method.needs_poses), "oracle": bool(method.oracle)}
+    shipped = type(method).shipped()
     if as_json:
-        print(json.dumps({"method": method.name, "settings": rows, **extra}, indent=2, default=str))
+        print(json.dumps({"method": method.name, "settings": rows, **extra, "shipped_weights": shipped}, indent=2,
+                         default=str))
         return
     table = Table(title=f"{method.name}: effective settings", title_justify="left")
     for column in ("parameter", "value", "source"):
@@ -54,3 +56,5 @@ def describe(
     console = Console(soft_wrap=True)
     console.print(table)
     console.print(", ".join(f"{k} {v}" for k, v in extra.items()))
+    if shipped:
+        console.print(f"shipped weights (weights=NAME takes each by name or stem): {', '.join(shipped)}")

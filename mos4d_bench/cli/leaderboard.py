@@ -23,12 +23,16 @@ def leaderboard_command(
                                            "(default: the repository's suites/)."),
     gather_only: bool = typer.Option(False, "--gather-only", help="Run nothing: read what earlier runs in RUNS wrote."),
     check: bool = typer.Option(False, "--check",
-                               help="Run nothing, write nothing: "
-                                    "exit 1 when a committed table in OUT has a stale or missing cell."),
+                               help="Run nothing, write nothing: exit 1 when a cell of a committed table in OUT is not "
+                                    "current, saying for each whether to revalidate or re-run it."),
     only_stale: bool = typer.Option(False, "--only-stale",
                                     help="Run only the cells --check names (stale or missing); take every current "
                                          "cell from OUT's committed table and per-scan counts instead of running it. "
                                          "Without it every cell runs, which is what reproducing a table means."),
+    revalidate: bool = typer.Option(False, "--revalidate",
+                                    help="Run a probe of the scans of every committed cell whose code alone changed "
+                                         "(not its weights, parameters or scans); identical per-scan counts make "
+                                         "it current, any difference leaves it stale for a full run (exit 1)."),
     data: Path | None = typer.Option(None, "--data", "-d", help="Override the suites' dataset root."),
     jobs: int = typer.Option(1, "--jobs", "-j",
                              help="Parallel processes (local backend): every sequence of every cell is one task."),
@@ -54,9 +58,22 @@ def leaderboard_command(
         problems = check_tables(out, names, suites_dir)
         for line in problems:
             typer.echo(line)
-        typer.echo(f"{len(problems)} stale or missing cell(s) in {out}" if problems
+        typer.echo(f"{len(problems)} cell(s) in {out} not current (each line says what fixes it)" if problems
                    else f"every table in {out} is current")
         raise typer.Exit(1 if problems else 0)
+    if revalidate:
+        from mos4d_bench.report.revalidation import revalidate as revalidate_tables
+
+        if not out.is_dir():
+            raise ValueError(f"{out}: no such leaderboard folder (give --out, or run from the repository root)")
+        done = revalidate_tables(names, out=out, work=runs.parent / "revalidate", data=data,
+                                 suites_folder=suites_dir, readme=readme, echo=typer.echo)
+        for path in done.written:
+            typer.echo(str(path))
+        share = f"{done.steps / done.scans:.1%} of their scans" if done.scans else "nothing to probe"
+        typer.echo(f"{len(done.current)} cell(s) revalidated, {len(done.differ)} differ; the probes stepped "
+                   f"{done.steps} scans ({share}), {done.cpu_s:.0f} s of method CPU time")
+        raise typer.Exit(1 if done.differ else 0)
     chosen = backend if backend == "local" else make_backend(backend, address=address)
     options = {} if gather_only else {"jobs": jobs, "backend": chosen, "train_missing": train_missing}
     written = build(names, out=out, runs=runs, run=not gather_only, data=data, suites_folder=suites_dir, readme=readme,

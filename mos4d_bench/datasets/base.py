@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Iterator
+from copy import deepcopy
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -160,6 +161,10 @@ class Sequence:
     def __len__(self) -> int:
         return len(self.frames)
 
+    def slice(self, start: int, stop: int) -> SequenceSlice:
+        """The scans at positions ``start:stop`` as a sequence of their own (see :class:`SequenceSlice`)."""
+        return SequenceSlice(self, start, stop)
+
     def __iter__(self) -> Iterator[Scan]:
         for i in range(len(self)):
             yield self[i]
@@ -215,3 +220,47 @@ class Sequence:
         scan.extras["n_dropped_nonfinite"] = n_bad
         scan.source_index = keep
         return scan
+
+
+class SequenceSlice(Sequence):
+    """Scans ``start:stop`` (positions) of an open sequence, each exactly as the whole sequence gives it.
+
+    Poses, timestamps and labels are the parent's: a pose source estimated over the whole sequence
+    (KISS-ICP's odometry starts at its first scan) stays what it was, which opening the same frames
+    afresh would not give. A method replaying the slice sees the scans the whole replay shows there;
+    the revalidation probe (:mod:`mos4d_bench.suites.revalidate`) is built on that. Its provenance
+    names the slice's frames (what a memo of a method's outputs is keyed by) and the parent's.
+    """
+
+    def __init__(self, parent: Sequence, start: int, stop: int) -> None:
+        if not 0 <= start < stop <= len(parent):
+            raise ValueError(f"slice [{start}, {stop}) is not inside sequence {parent.name} of {len(parent)} scans")
+        self.parent, self.offset = parent, start
+        self.format = parent.format
+        self.named_pose_sources = parent.named_pose_sources
+        kept = {k: deepcopy(v) for k, v in parent.provenance.items() if k not in ("frames", "n_scans")}
+        super().__init__(parent.name, parent.frames[start:stop],
+                         None if parent.poses is None else parent.poses[start:stop],
+                         parent.timestamps[start:stop], parent.label_policy,
+                         {**kept, "slice_of": parent.provenance.get("frames")})
+
+    @property
+    def has_labels(self) -> bool:
+        return self.parent.has_labels
+
+    @property
+    def has_point_times(self) -> bool:
+        return self.parent.has_point_times
+
+    @property
+    def scan_period(self) -> float:
+        return self.parent.scan_period  # a short slice's median gap is not the sequence's
+
+    def source_files(self) -> list[Path]:
+        return self.parent.source_files()
+
+    def source_facts(self) -> dict[str, Any]:
+        return self.parent.source_facts()
+
+    def _load(self, i: int, pose: np.ndarray, timestamp: float) -> Scan:
+        return self.parent._load(self.offset + i, pose, timestamp)

@@ -84,15 +84,16 @@ def poses_from_file(path: Path, frames: list[int]) -> tuple[np.ndarray, dict[str
     return all_poses[frames], record
 
 
-def describe(record: Any) -> str:
-    """One short line for a pose-source record: a table cell, a log line."""
+def describe(record: Any, key: bool = True) -> str:
+    """One short line for a pose-source record: a log line, a memo's key, or (``key=False``, without the
+    per-sequence cache key of estimated poses) a table cell."""
     if record is None:
         return "none"
     if not isinstance(record, dict):
         return str(record)
     source = record.get("source", "file")
     if source == "kiss-icp":
-        return f"kiss-icp {record.get('version')} (key {record.get('cache_key')})"
+        return f"kiss-icp {record.get('version')}" + (f" (key {record.get('cache_key')})" if key else "")
     if source in ("file", "path"):
         kind = record.get("kind")
         where = record.get("file") or "?"
@@ -125,11 +126,11 @@ def trajectory_error(reference: np.ndarray, estimate: np.ndarray) -> dict[str, f
 def pose_columns(datasets: list[dict[str, Any]]) -> dict[str, Any]:
     """Leaderboard columns from the dataset provenance of a cell's sequences.
 
-    ``pose_source`` (one line), and ``pose_ate_m`` / ``pose_rpe_m``: the errors against the
+    ``pose_source`` (one line, each source once), and ``pose_ate_m`` / ``pose_rpe_m``: the errors against the
     reader's own poses, RMSE over all the sequences' poses (None when none was measured).
     """
     records = [(d or {}).get("pose_source") for d in datasets]
-    texts = sorted({describe(r) for r in records})
+    texts = sorted({describe(r, key=False) for r in records})
     out: dict[str, Any] = {"pose_source": "; ".join(texts)}
     for key in ("ate_m", "rpe_m"):
         parts = [(r["error_vs_reader"][key], r["error_vs_reader"]["n_poses"]) for r in records

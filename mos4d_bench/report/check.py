@@ -1,23 +1,32 @@
-"""``leaderboard --check``: which committed cells are stale, cheaply (nothing runs, nothing is built)."""
+"""``leaderboard --check``: which committed cells are not current, and what makes each current, cheaply
+(nothing runs, nothing is built).
+
+A cell whose code alone moved can be revalidated (:mod:`mos4d_bench.suites.revalidate`: a probe of its
+scans, minutes); one whose weights, parameters or scans changed, or whose revalidation failed, must run
+again (``--only-stale`` runs just those).
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import pandas as pd
-
-from mos4d_bench.report.leaderboard import leaderboard_suites
+from mos4d_bench.report.leaderboard import SCANS_SUFFIX, leaderboard_suites
 from mos4d_bench.suites import expand_cells, find_suite, load_suite
-from mos4d_bench.suites.models import missing_models
+from mos4d_bench.suites.restore import Committed
+from mos4d_bench.suites.revalidate import verdict
+
+FIXES = {"revalidate": "mos4d-bench leaderboard --revalidate --suites {suite}",
+         "re-run": "mos4d-bench leaderboard --only-stale --suites {suite}",
+         "run": "mos4d-bench leaderboard --only-stale --suites {suite}"}
 
 
 def check(out: str | Path = "leaderboard", suites: list[str] | None = None,
           suites_folder: str | Path | None = None) -> list[str]:
-    """Cells of the committed tables in ``out`` whose code or weights changed since they ran (no re-run).
+    """One line per committed cell of the tables in ``out`` that is not current (empty when all are).
 
-    Every cell the suite has now must be in its ``NAME.csv`` with the fingerprint the current
-    code gives it, or be marked ``needs training`` while its models still have no weights;
-    returns one line per problem (empty when every table is current).
+    Every cell the suite has now must be in its ``NAME.csv`` with the fingerprint the current code and
+    weights give it, or be marked ``needs training`` while its models still have no weights. Each line
+    says what the cell needs (``revalidate``, ``re-run``, ``run``), why, and the command that does it.
     """
     out = Path(out)
     folder = Path(suites_folder) if suites_folder else None
@@ -29,19 +38,15 @@ def check(out: str | Path = "leaderboard", suites: list[str] | None = None,
         if not table.is_file():
             problems.append(f"{stem}: no committed table {table}")
             continue
-        rows = {r["cell"]: r for r in pd.read_csv(table).to_dict("records")}
+        committed = Committed.read(table, out / f"{stem}{SCANS_SUFFIX}")
         for cell in expand_cells(suite, out / ".check", resolve=False):
-            row = rows.get(cell["id"])
-            now = cell["fingerprint"]["sha256"]
-            if row is None:
-                problems.append(f"{stem}/{cell['id']}: not in {table.name}")
-            elif row.get("status") == "needs training":
-                if not missing_models(cell):  # its weights exist now: the committed row is out of date
-                    problems.append(f"{stem}/{cell['id']}: its models have weights now; run it")
-            elif row.get("status") == "stale" or str(row.get("ran_fingerprint")) != now:
-                commit = row.get("commit") if isinstance(row.get("commit"), str) else "unknown"
-                problems.append(f"{stem}/{cell['id']}: stale "
-                                f"(ran at commit {commit}; its code or weights changed since)")
-            elif row.get("status") != "ok":
-                problems.append(f"{stem}/{cell['id']}: {row.get('status')} ({row.get('error')})")
+            row = committed.rows.get(cell["id"])
+            found = verdict(cell, row, committed.counts.get(cell["id"]))
+            if found.action == "current":
+                continue
+            commit = row.get("commit") if row and isinstance(row.get("commit"), str) else None
+            ran = f"; ran at commit {commit}" if commit else ""
+            fix = FIXES.get(found.action)
+            problems.append(f"{stem}/{cell['id']}: {found.action} ({found.reason}{ran})"
+                            + (f": {fix.format(suite=stem)}" if fix else ""))
     return problems

@@ -6,6 +6,7 @@ A suite's ``[report]`` section says how it is shown (see :mod:`mos4d_bench.repor
 from __future__ import annotations
 
 import hashlib
+import json
 import re
 from datetime import datetime, timezone
 from pathlib import Path
@@ -154,6 +155,25 @@ def interval_lines(suite: dict[str, Any], board: pd.DataFrame, scans: SuiteScans
     return [f"- intervals: {boot.describe()}{n}; widest half-width of a non-oracle final IoU_MOS: {half.max():.4f}"]
 
 
+def revalidation_lines(board: pd.DataFrame) -> list[str]:
+    """Which current rows were revalidated rather than re-run (:mod:`mos4d_bench.suites.revalidate`), by commit."""
+    if "revalidation" not in board:
+        return []
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for text, status in zip(board["revalidation"], board["status"]):
+        record = json.loads(text) if isinstance(text, str) and text else {}
+        if record.get("ok") and status == "ok":
+            groups.setdefault(str(record.get("commit")), []).append(record)
+    lines = []
+    for commit, records in sorted(groups.items()):
+        scans = sorted({r["scans"] for r in records})
+        span = f"{scans[0]}" if len(scans) == 1 else f"{scans[0]}-{scans[-1]}"
+        lines.append(f"- revalidated, not re-run: {len(records)} cell(s) at commit {commit}, each on {span} of its "
+                     f"{records[0]['of']} scans (final and online counts identical to the committed ones); their "
+                     "figures, latency included, are from the run at the commit in the table")
+    return lines
+
+
 def paired_lines(board: pd.DataFrame, scans: SuiteScans | None, spec: dict[str, Any]) -> list[str]:
     """``[report] paired = { axis = "poses", reference = "file" }``: every cell against the cell that differs
     only in ``axis`` (set to ``reference``), as a paired difference of final IoU_MOS on the same scans."""
@@ -211,6 +231,7 @@ def write_suite_report(suite: dict[str, Any], board: pd.DataFrame, out: Path, ru
     if "pose_source" in board:  # which poses the methods got (mos4d_bench.datasets.poses)
         lines.append(f"- poses: {'; '.join(sorted(set(board['pose_source'].dropna().astype(str)))) or 'none'}")
     lines += interval_lines(suite, board, scans)
+    lines += revalidation_lines(board)
     if (suite.get("report") or {}).get("split"):
         lines.append(f"- split: {suite['report']['split']}")
     lines += [f"- regenerate: `mos4d-bench leaderboard --suites {suite_ref(suite, short=True)}`", ""]

@@ -171,7 +171,20 @@ def ran_identity(fingerprint: dict[str, Any]) -> dict[str, Any]:
     moved (revalidate it) from one whose inputs changed (re-run it)."""
     inputs = {"weights": fingerprint.get("weights") or [], "folders": fingerprint.get("folders") or []}
     return {"ran_fingerprint": fingerprint.get("sha256"), "ran_code": fingerprint.get("code"),
-            "ran_inputs": json.dumps(inputs, sort_keys=True)}
+            "ran_inputs": json.dumps(inputs, sort_keys=True) if "weights" in fingerprint else None}
+
+
+def ran_fingerprint(row: dict[str, Any]) -> dict[str, Any]:
+    """The fingerprint a committed row ran under, rebuilt from its columns (:func:`ran_identity`'s inverse)."""
+    fingerprint: dict[str, Any] = {"sha256": row.get("ran_fingerprint")}
+    try:
+        inputs = json.loads(row["ran_inputs"]) if isinstance(row.get("ran_inputs"), str) else None
+    except ValueError:
+        inputs = None
+    if isinstance(row.get("ran_code"), str) and isinstance(inputs, dict):
+        fingerprint.update(code=row["ran_code"], weights=inputs.get("weights") or [],
+                           **({"folders": inputs["folders"]} if inputs.get("folders") else {}))
+    return fingerprint
 
 
 def shown_params(value: Any) -> Any:
@@ -192,9 +205,12 @@ def cell_row(cell: dict[str, Any]) -> dict[str, Any]:
     cell_dir = Path(cell["dir"])
     state, s = cell_state(cell)
     if s is not None and s.get("restored"):  # taken back from a committed table (mos4d_bench.suites.restore)
-        return {**base, **s["restored"]["figures"], "status": state,
-                "error": stale_error(state, s["restored"].get("commit") or "unknown"),
-                **ran_identity(s["cell"]["fingerprint"])}
+        figures = s["restored"]["figures"]
+        error = stale_error(state, s["restored"].get("commit") or "unknown")
+        record = json.loads(figures["revalidation"]) if isinstance(figures.get("revalidation"), str) else {}
+        if error and record.get("ok") is False:  # mos4d_bench.suites.revalidate
+            error += f"; its revalidation at {record.get('commit')} differs: {record.get('first_difference')}"
+        return {**base, **figures, "status": state, "error": error, **ran_identity(s["cell"]["fingerprint"])}
     if s is not None:  # ok, or stale: the numbers of older code, shown as such with the commit they ran at
         keys = ("iou_final", "iou_online", "precision", "recall", "f1", "latency_ms_p50", "latency_ms_p99", "hz",
                 "cpu_ms_p50", "cpu_ms_mean", "peak_rss_mb", "n_scans")

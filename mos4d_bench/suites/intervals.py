@@ -42,13 +42,17 @@ def scan_counts(cell_dir: str | Path, sequences: list[str]) -> pd.DataFrame | No
         path = Path(cell_dir) / f"seq_{slug(name)}" / "per_scan.csv"
         if not path.is_file():
             return None
-        rows = pd.read_csv(path)
-        frames.append(pd.DataFrame({
-            "sequence": name, "scan_index": rows["scan_index"],
-            "tp_final": rows["tp_final"], "union_final": rows["tp_final"] + rows["fp_final"] + rows["fn_final"],
-            "tp_online": rows["tp_online"], "union_online": rows["tp_online"] + rows["fp_online"] + rows["fn_online"],
-        }))
+        frames.append(counts_of(pd.read_csv(path), name))
     return pd.concat(frames, ignore_index=True) if frames else None
+
+
+def counts_of(rows: pd.DataFrame, sequence: str) -> pd.DataFrame:
+    """A run's ``per_scan.csv`` rows as the per-scan counts a table commits (:data:`COUNT_COLUMNS` and
+    :data:`EXACT_COLUMNS`)."""
+    union = {f"union_{m}": rows[f"tp_{m}"] + rows[f"fp_{m}"] + rows[f"fn_{m}"] for m in ("final", "online")}
+    frame = pd.DataFrame({"sequence": sequence, "scan_index": rows["scan_index"], **union,
+                          **{c: rows[c] for c in ("tp_final", "tp_online", *EXACT_COLUMNS)}})
+    return frame[[*COUNT_COLUMNS, *EXACT_COLUMNS]]
 
 
 @dataclass
@@ -83,7 +87,7 @@ class SuiteScans:
 
     def add_counts(self, cell_id: str, found: pd.DataFrame) -> bool:
         """Like :meth:`add`, from a cell's counts already read (a committed ``NAME.scans.csv.gz``)."""
-        found = found[list(COUNT_COLUMNS)].reset_index(drop=True)
+        found = found[[*COUNT_COLUMNS, *(c for c in EXACT_COLUMNS if c in found)]].reset_index(drop=True)
         index = pd.MultiIndex.from_frame(found[["sequence", "scan_index"]])
         if self._index is None:
             self._index = index
@@ -100,13 +104,18 @@ class SuiteScans:
         Committed beside a suite's table, they let a clone judge the claims' paired intervals
         again without the runs (:func:`read_scans`).
         """
-        frames = [frame.assign(cell=cell)[["cell", *COUNT_COLUMNS]] for cell, frame in self.counts.items()]
+        frames = [frame.assign(cell=cell)[["cell", *frame.columns]] for cell, frame in self.counts.items()]
         table = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=["cell", *COUNT_COLUMNS])
+        # Cells restored from a table written before the exact counts were kept lack them: empty, not 12.0.
+        table = table.astype({c: "Int64" for c in EXACT_COLUMNS if c in table})
         table.to_csv(path, index=False, compression={"method": "gzip", "mtime": 0})
         return Path(path)
 
 
 COUNT_COLUMNS = ("sequence", "scan_index", "tp_final", "union_final", "tp_online", "union_online")
+# Kept since revalidation by behaviour (mos4d_bench.suites.revalidate) compares them scan by scan; tables
+# committed before lack them, and are compared on the columns above.
+EXACT_COLUMNS = ("n_points", "fp_final", "fn_final", "fp_online", "fn_online")
 
 
 def read_scans(suite: dict[str, Any], path: str | Path) -> SuiteScans:

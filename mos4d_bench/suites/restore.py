@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +33,7 @@ DERIVED = ("rank", "cell", "method", "params", "role", "fingerprint", "status", 
 
 # Columns read as text whatever they hold (a commit or fingerprint of digits only is not a number).
 TEXT = ("cell", "method", "params", "role", "fingerprint", "ran_fingerprint", "ran_code", "ran_inputs", "commit",
-        "settings", "pose_source", "status", "error")
+        "settings", "pose_source", "status", "error", "revalidation")
 
 
 def comparable(value: Any) -> Any:
@@ -68,30 +69,62 @@ def restorable(cell: dict[str, Any], row: dict[str, Any] | None, counts: pd.Data
     return list(dict.fromkeys(counts["sequence"])) == list(sequences) and len(counts) == int(row.get("n_scans") or -1)
 
 
+@dataclass
+class Committed:
+    """A suite's committed table (one row per cell, read as text where it must be) and per-scan counts."""
+
+    rows: dict[str, dict[str, Any]]
+    counts: dict[str, pd.DataFrame]
+    table: Path
+
+    @classmethod
+    def read(cls, table: str | Path, scans: str | Path) -> Committed:
+        """``NAME.csv`` and ``NAME.scans.csv.gz``; either may be missing (no rows, no counts)."""
+        table, scans = Path(table), Path(scans)
+        rows = ({r["cell"]: r for r in pd.read_csv(table, dtype=dict.fromkeys(TEXT, str)).to_dict("records")}
+                if table.is_file() else {})
+        counts = {}
+        if scans.is_file():
+            frame = pd.read_csv(scans, dtype={"sequence": str, "cell": str})
+            counts = {str(c): f.drop(columns="cell").reset_index(drop=True)
+                      for c, f in frame.groupby("cell", sort=False)}
+        return cls(rows, counts, table)
+
+    def figures(self, cell_id: str) -> dict[str, Any]:
+        """A row's own figures (what a restored cell shows), without its identity and derived columns."""
+        row = self.rows[cell_id]
+        return {k: _plain(v) for k, v in row.items() if k not in DERIVED and not k.startswith("param.")}
+
+
+def write_restored(cell: dict[str, Any], committed: Committed, figures: dict[str, Any] | None = None) -> Path:
+    """A folder for ``cell`` holding its committed row and counts as a run would (``summary.json`` marked
+    ``restored``, ``counts.csv.gz``). ``cell`` is the config recorded there: with the fingerprint the row
+    ran under when the current code is not known to reproduce it (the row then shows as stale)."""
+    folder = Path(cell["dir"])
+    folder.mkdir(parents=True, exist_ok=True)
+    committed.counts[cell["id"]].to_csv(folder / RESTORED_COUNTS, index=False,
+                                        compression={"method": "gzip", "mtime": 0})
+    figures = committed.figures(cell["id"]) if figures is None else figures
+    write_json(folder / "summary.json", {
+        "level": "cell", "status": "ok", "cell": cell, "suite": cell["suite"], "seed": cell["seed"],
+        "restored": {"table": str(committed.table), "commit": figures.get("commit"), "figures": figures},
+        "provenance": {"git_commit": figures.get("commit") or "unknown"}})
+    return folder
+
+
 def restore_cells(suite: dict[str, Any], runs: str | Path, table: str | Path, scans: str | Path,
                   data: str | Path | None = None) -> list[str]:
     """Write a restored folder in ``runs`` for every cell of ``suite`` with no folder there whose committed
     row in ``table`` (with its counts in ``scans``) is current; returns their ids."""
-    table, scans = Path(table), Path(scans)
-    if not table.is_file() or not scans.is_file():
+    if not Path(table).is_file() or not Path(scans).is_file():
         return []
-    text = dict.fromkeys(TEXT, str)
-    rows = {r["cell"]: r for r in pd.read_csv(table, dtype=text).to_dict("records")}
-    counts = pd.read_csv(scans, dtype={"sequence": str, "cell": str})
-    by_cell = {str(c): f.drop(columns="cell").reset_index(drop=True) for c, f in counts.groupby("cell", sort=False)}
+    committed = Committed.read(table, scans)
     sequences = list(suite["dataset"]["sequences"])
     restored = []
     for cell in expand_cells(suite, runs, data, resolve=False):
-        folder = Path(cell["dir"])
-        row = rows.get(cell["id"])
-        if folder.exists() or not restorable(cell, row, by_cell.get(cell["id"]), sequences):
+        if Path(cell["dir"]).exists() or not restorable(cell, committed.rows.get(cell["id"]),
+                                                        committed.counts.get(cell["id"]), sequences):
             continue
-        folder.mkdir(parents=True)
-        by_cell[cell["id"]].to_csv(folder / RESTORED_COUNTS, index=False, compression={"method": "gzip", "mtime": 0})
-        figures = {k: _plain(v) for k, v in row.items() if k not in DERIVED and not k.startswith("param.")}
-        write_json(folder / "summary.json", {
-            "level": "cell", "status": "ok", "cell": cell, "suite": cell["suite"], "seed": cell["seed"],
-            "restored": {"table": str(table), "commit": figures.get("commit"), "figures": figures},
-            "provenance": {"git_commit": figures.get("commit") or "unknown"}})
+        write_restored(cell, committed)
         restored.append(cell["id"])
     return restored

@@ -1,8 +1,5 @@
 """Warm starts and schedules shared by the trainers: the weights a run starts from, its step decay,
-and when its validation curve has flattened.
-
-Not imported by :mod:`mos4d_bench.training` (the 4DMOS method imports that package, so its cells'
-code fingerprints stay as they are when a trainer's rules change).
+and when its validation curve has flattened (the trainers import it; the methods do not need it).
 """
 
 from __future__ import annotations
@@ -11,13 +8,12 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from mos4d_bench.provenance import file_sha256
+from mos4d_bench.weights import shipped_weights
 
 
 def resolve_init(init: str | Path, weights_dir: Path) -> Path:
-    """The weights file named by ``init``: a path, or a file name in the shipped ``weights_dir``."""
-    path = Path(str(init)).expanduser()
-    if not path.is_file() and len(path.parts) == 1 and (weights_dir / path).is_file():
-        path = weights_dir / path
+    """The weights file named by ``init``: a path, or a shipped model of ``weights_dir`` by name or stem."""
+    path = Path(shipped_weights(init, weights_dir))
     if not path.is_file():
         raise FileNotFoundError(f"init: weights file {path} not found")
     return path.resolve()

@@ -121,7 +121,7 @@ def test_pose_columns_of_a_cell():
                {"pose_source": {"source": "kiss-icp", "version": "1.3.0", "cache_key": "def",
                                 "error_vs_reader": {"ate_m": 1.0, "rpe_m": 1.0, "n_poses": 3}}}]
     cols = pose_columns(records)
-    assert cols["pose_source"] == "kiss-icp 1.3.0 (key abc); kiss-icp 1.3.0 (key def)"
+    assert cols["pose_source"] == "kiss-icp 1.3.0"  # each source once: the per-sequence cache keys stay in the runs
     assert cols["pose_ate_m"] == pytest.approx(np.sqrt((9 + 3) / 4)) and cols["pose_rpe_m"] == pytest.approx(1.0)
     assert pose_columns([{"pose_source": None}]) == {"pose_source": "none", "pose_ate_m": None, "pose_rpe_m": None}
 

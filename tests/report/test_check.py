@@ -65,7 +65,8 @@ def test_check_turns_red_when_a_method_changes_without_a_rerun(tmp_path, monkeyp
 
     module.write_text(METHOD.format(radius=12.0, comment="first"))
     red = CliRunner().invoke(app, ["leaderboard", *common, "--check"])
-    assert red.exit_code == 1 and "mine-v1/far: stale" in red.output and "mine-v1/static" not in red.output
+    assert red.exit_code == 1 and "mine-v1/static" not in red.output
+    assert "mine-v1/far: revalidate (its code changed" in red.output and "--revalidate --suites mine-v1" in red.output
 
     # Gathering without re-running shows the old numbers as stale; running again makes the table current.
     gathered = CliRunner().invoke(app, ["leaderboard", *common, "--runs", str(runs), "--gather-only"])
@@ -100,7 +101,7 @@ def test_a_row_whose_model_has_no_weights_says_needs_training_and_stays_green_un
     weights.parent.mkdir(parents=True)
     weights.write_bytes(b"now there are weights")  # the row is out of date once they exist
     red = CliRunner().invoke(app, ["leaderboard", *common, "--check"])
-    assert red.exit_code == 1 and "mine-v1/mos4d: its models have weights now" in red.output
+    assert red.exit_code == 1 and "mine-v1/mos4d: run (its models have weights now)" in red.output
 
 
 def test_check_from_a_folder_without_a_leaderboard_says_so_in_one_line(tmp_path):

@@ -34,7 +34,7 @@ def test_pose_sources_run_with_their_translation_errors(tmp_path, monkeypatch):
     assert board.loc["sceneflow_poses=file", "pose_source"] == "file poses.txt (ground truth)"
     assert pd.isna(board.loc["sceneflow_poses=file", "pose_ate_m"])
     assert board.loc["sceneflow_poses=odometry", "pose_source"] == "odometry (--pose-noise)"
-    assert board.loc["sceneflow_poses=kiss-icp", "pose_source"].startswith("kiss-icp 1.3.0 (key ")
+    assert board.loc["sceneflow_poses=kiss-icp", "pose_source"] == "kiss-icp 1.3.0"
     assert 0 < board.loc["sceneflow_poses=odometry", "pose_ate_m"] < 0.05  # drift over 6 scans: millimetres
     # KISS-ICP loses track on the tiny world's sparse scans (512 azimuth steps) of this straight street:
     # it estimates ~0.1 m per scan where the ego drives 0.96 m (ATE 1.4 m); on the default world's
