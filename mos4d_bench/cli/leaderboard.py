@@ -8,7 +8,7 @@ import typer
 from rich.console import Console
 
 from mos4d_bench.cli.app import app
-from mos4d_bench.cli.common import user_errors
+from mos4d_bench.cli.common import sequence_ids, user_errors
 
 
 @app.command("leaderboard")
@@ -34,6 +34,12 @@ def leaderboard_command(
                                          "(not its weights, parameters or scans); identical per-scan counts make "
                                          "it current, any difference leaves it stale for a full run (exit 1)."),
     data: Path | None = typer.Option(None, "--data", "-d", help="Override the suites' dataset root."),
+    cells: str | None = typer.Option(None, "--cells", help="Run only these cells (ids or shell patterns, comma-"
+                                                           "separated); the others keep what RUNS or OUT holds."),
+    sequences: str | None = typer.Option(None, "--sequences",
+                                         help="Run only these sequences of each cell (11,12 or 11-30); with "
+                                              "--only-stale the ones committed in OUT/NAME.partial/ are taken "
+                                              "back, so sittings and machines can each finish a share."),
     jobs: int = typer.Option(1, "--jobs", "-j",
                              help="Parallel processes (local backend): every sequence of every cell is one task."),
     backend: str = typer.Option("local", "--backend", help="local or ray."),
@@ -75,7 +81,9 @@ def leaderboard_command(
                    f"{done.steps} scans ({share}), {done.cpu_s:.0f} s of method CPU time")
         raise typer.Exit(1 if done.differ else 0)
     chosen = backend if backend == "local" else make_backend(backend, address=address)
-    options = {} if gather_only else {"jobs": jobs, "backend": chosen, "train_missing": train_missing}
+    options = {} if gather_only else {"jobs": jobs, "backend": chosen, "train_missing": train_missing,
+                                      "only": [c.strip() for c in cells.split(",") if c.strip()] if cells else None,
+                                      "sequences": sequence_ids(sequences) if sequences else None}
     written = build(names, out=out, runs=runs, run=not gather_only, data=data, suites_folder=suites_dir, readme=readme,
                     only_stale=only_stale, on_suite=lambda name: err.print(f"[cyan]suite {name}[/cyan]"),
                     on_note=err.print, **options)

@@ -11,7 +11,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from mos4d_bench.cli.app import app
-from mos4d_bench.cli.common import table_console, user_errors
+from mos4d_bench.cli.common import sequence_ids, table_console, user_errors
 from mos4d_bench.progress import Progress
 
 SHOWN = ("rank", "cell", "iou_final", "iou_online", "precision", "recall", "latency_ms_p50", "hz", "status")
@@ -42,18 +42,19 @@ def leaderboard_table(board: pd.DataFrame, title: str) -> Table:
 
 def run_with_progress(suite, out: Path, data: Path | None, jobs: int, logger, log_runs: bool = False,
                       force: bool = False, backend="local", address: str | None = None,
-                      only: list[str] | None = None) -> pd.DataFrame:
+                      only: list[str] | None = None, sequences: list[str] | None = None) -> pd.DataFrame:
     from mos4d_bench.suites import run_suite
 
     with Progress(None, "cells") as progress:
 
         def on_cell(cell, path, done, total):
             progress.total = total
-            progress.describe(f"cells ({cell['id']}: {'failed' if path.name == 'error.json' else 'ok'})")
+            state = "failed" if path.name == "error.json" else "partial" if path.is_dir() else "ok"
+            progress.describe(f"cells ({cell['id']}: {state})")
             progress.update(done)
 
         return run_suite(suite, out, data=data, jobs=jobs, on_cell=on_cell, logger=logger, log_runs=log_runs,
-                         force=force, backend=backend, address=address, only=only)
+                         force=force, backend=backend, address=address, only=only, sequences=sequences)
 
 
 def prepare_models(suite: dict, train_missing: bool, console: Console, names: list[str] | None = None) -> None:
@@ -94,6 +95,9 @@ def suite_command(
     cells: str | None = typer.Option(None, "--cells",
                                      help="Run only these cells: comma-separated ids or shell patterns (mos4d*); "
                                           "several processes or machines sharing --out can each take a part."),
+    sequences: str | None = typer.Option(None, "--sequences",
+                                         help="Run only these sequences of each cell (11,12 or a range 11-30); a "
+                                              "cell missing others stays partial until a later run finishes it."),
 ) -> None:
     """Run every cell of a suite (finished cells are skipped) and print the leaderboard."""
     from mos4d_bench.suites import find_suite, load_suite
@@ -117,12 +121,13 @@ def suite_command(
     logger = make_logger(rerun, spawn=rerun_spawn)
     try:
         board = run_with_progress(loaded, out, data, jobs, logger if logger.enabled else None, backend=chosen,
-                                  only=only)
+                                  only=only, sequences=sequence_ids(sequences) if sequences else None)
     finally:
         logger.close()
     title = f"{loaded['name']} v{loaded['version']} -> {out / 'leaderboard.md'}"
     table_console().print(leaderboard_table(board, title))
-    failed, waiting = int((board["status"] == "failed").sum()), int((board["status"] == "not run").sum())
+    failed = int((board["status"] == "failed").sum())
+    waiting = int(board["status"].astype(str).str.startswith(("not run", "partial")).sum())
     if failed:
         Console(stderr=True).print(f"[red]{failed} cell(s) failed; tracebacks in their error.json[/red]")
     if waiting:  # outside --cells (another process's part), or interrupted: a later run resumes them

@@ -42,6 +42,7 @@ from mos4d_bench.scoring.bootstrap import Bootstrap
 from mos4d_bench.suites import expand_cells, find_suite, load_suite, run_suite, suites_dir
 from mos4d_bench.suites.board import with_params
 from mos4d_bench.suites.intervals import SuiteScans, read_scans, suite_scans
+from mos4d_bench.suites.partial import ledger_dir, restore_partial, write_partial
 from mos4d_bench.suites.restore import restore_cells
 from mos4d_bench.suites.run import gather_suite
 
@@ -117,7 +118,9 @@ def build(suites: list[str] | None = None, out: str | Path = "leaderboard", runs
     by every build beside each table); a claim suite without them leaves ``claims.md`` as it was.
     ``readme``: a Markdown file whose tables copied from ``OUT`` are refreshed (:mod:`.readme`).
     ``only_stale``: a cell with no folder in ``RUNS`` whose committed row is current is taken from
-    ``OUT`` instead of run (:mod:`mos4d_bench.suites.restore`), so only what ``--check`` names runs.
+    ``OUT`` instead of run (:mod:`mos4d_bench.suites.restore`), so only what ``--check`` names runs;
+    so are the finished sequences of unfinished cells (``OUT/NAME.partial/``, :mod:`mos4d_bench.suites.partial`),
+    which every build writes.
     Off by default: a rebuild from a clone re-runs every cell, which is what reproducing a table means.
     """
     out, runs = Path(out), Path(runs)
@@ -138,6 +141,10 @@ def build(suites: list[str] | None = None, out: str | Path = "leaderboard", runs
             if restored and on_note:
                 on_note(f"{runs / stem}: {len(restored)} cell(s) taken from the committed {out / stem}.csv "
                         "(same code, weights and parameters), not run again")
+            resumed = restore_partial(suite, runs / stem, out, data) if only_stale and run else 0
+            if resumed and on_note:
+                on_note(f"{runs / stem}: {resumed} finished sequence(s) of unfinished cells taken from the committed "
+                        f"{ledger_dir(out, stem)}, not run again")
             boards[stem], shown[stem] = gather(suite, runs, run=run, data=data, **run_options), suite
         return boards[stem]
 
@@ -155,6 +162,8 @@ def build(suites: list[str] | None = None, out: str | Path = "leaderboard", runs
             on_note(compare_boards(committed, board).describe(f"{out / stem}.csv"))
         written += write_suite_report(suite, board, out, runs / stem, other, data, scans[stem])
         written.append(scans[stem].write(out / f"{stem}{SCANS_SUFFIX}"))
+        if write_partial(suite, dict(zip(board["cell"], board["status"])), runs / stem, out):
+            written.append(ledger_dir(out, stem))
         entries.append(_entry(suite, board))
     rebuilt = {Path(suite["path"]).stem for suite in loaded.values()}
     # Default suites not rebuilt now (a suite read only as another's comparison included): their

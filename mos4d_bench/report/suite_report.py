@@ -134,7 +134,7 @@ def with_interval_text(board: pd.DataFrame, columns: list[str]) -> pd.DataFrame:
     """``iou_final`` shown as ``0.3299 [0.2901, 0.3620]`` where the board has its interval."""
     shown = board.copy()
     for col in ("iou_final", "iou_online"):
-        if col in columns and f"{col}_lo" in shown:
+        if col in columns and col in shown and f"{col}_lo" in shown:  # no cell finished: no column
             shown[col] = [f"{v:.4f} [{lo:.4f}, {hi:.4f}]" if np.isfinite(lo) and np.isfinite(hi) else
                           ("" if pd.isna(v) else f"{v:.4f}")
                           for v, lo, hi in zip(pd.to_numeric(shown[col], errors="coerce"),

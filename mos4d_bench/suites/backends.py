@@ -64,10 +64,11 @@ class LocalBackend:
         self.jobs = max(1, int(jobs))
         self.logger = logger
 
-    def run(self, cells: list[dict[str, Any]], force: bool, on_done: OnDone, ops: CellOps) -> None:
+    def run(self, cells: list[dict[str, Any]], force: bool, on_done: OnDone, ops: CellOps,
+            sequences: list[str] | None = None) -> None:
         if self.jobs <= 1:
             for cell in cells:
-                on_done(cell, ops.run_cell(cell, logger=self.logger, force=force))
+                on_done(cell, ops.run_cell(cell, logger=self.logger, force=force, sequences=sequences))
             return
         threads = max(1, (os.cpu_count() or 1) // self.jobs)
         with ProcessPoolExecutor(max_workers=self.jobs, mp_context=multiprocessing.get_context("spawn"),
@@ -83,7 +84,7 @@ class LocalBackend:
                 except Exception as exc:  # the worker itself died
                     return future, {"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()}
 
-            run_sequences(cells, force, on_done, ops, submit, next_done, shared_fs=True)
+            run_sequences(cells, force, on_done, ops, submit, next_done, shared_fs=True, sequences=sequences)
 
 
 def _limit_threads(threads: int) -> None:
@@ -149,7 +150,8 @@ class RayBackend:
                 raise BackendError(f"no Ray cluster at {self.address!r}: {exc}") from None
         return ray
 
-    def run(self, cells: list[dict[str, Any]], force: bool, on_done: OnDone, ops: CellOps) -> None:
+    def run(self, cells: list[dict[str, Any]], force: bool, on_done: OnDone, ops: CellOps,
+            sequences: list[str] | None = None) -> None:
         if not cells:
             return
         ray = self._ray()
@@ -165,13 +167,17 @@ class RayBackend:
             except Exception as exc:  # the task's worker died
                 return ready[0], {"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()}
 
-        run_sequences(cells, force, on_done, ops, submit, next_done, self.shared_fs)
+        run_sequences(cells, force, on_done, ops, submit, next_done, self.shared_fs, sequences)
 
 
 def run_sequences(cells: list[dict[str, Any]], force: bool, on_done: OnDone, ops: CellOps,
                   submit: Callable[[dict[str, Any], str], Any],
-                  next_done: Callable[[dict[Any, Any]], tuple[Any, dict[str, Any]]], shared_fs: bool) -> None:
+                  next_done: Callable[[dict[Any, Any]], tuple[Any, dict[str, Any]]], shared_fs: bool,
+                  sequences: list[str] | None = None) -> None:
     """Every unfinished sequence of every cell as one task; a cell is summed once its sequences are in.
+
+    ``sequences``: run only these of each cell's sequences; a cell that still misses others is left
+    partial (reported with its folder as the path), to be finished by a later run, here or elsewhere.
 
     ``submit(cell, name)`` starts :func:`sequence_task` somewhere and returns a handle;
     ``next_done(pending)`` waits for one handle of ``pending`` and returns it with its result.
@@ -184,6 +190,9 @@ def run_sequences(cells: list[dict[str, Any]], force: bool, on_done: OnDone, ops
     errors: dict[str, tuple[str, str]] = {}
 
     def finish(cell: dict[str, Any]) -> None:
+        if cell["id"] not in errors and not all(ops.sequence_finished(cell, n) for n in cell["dataset"]["sequences"]):
+            on_done(cell, Path(cell["dir"]))  # partial: sequences outside the selection are still to run
+            return
         if cell["id"] in errors:
             path = ops.record_failure(cell, *errors[cell["id"]])
         else:
@@ -199,7 +208,8 @@ def run_sequences(cells: list[dict[str, Any]], force: bool, on_done: OnDone, ops
             errors[cell["id"]] = ("FileNotFoundError: " + "; ".join(missing), "")
             finish(cell)
             continue
-        names = [n for n in cell["dataset"]["sequences"] if force or not ops.sequence_finished(cell, n)]
+        names = [n for n in cell["dataset"]["sequences"] if (force or not ops.sequence_finished(cell, n))
+                 and (sequences is None or n in sequences)]
         waiting[cell["id"]] = set(names)
         for name in names:
             pending[submit(cell, name)] = (cell, name)

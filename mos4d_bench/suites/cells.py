@@ -30,6 +30,8 @@ from mos4d_bench.suites.identity import cell_state, method_params, same_config
 from mos4d_bench.suites.models import missing_models, shown_path
 from mos4d_bench.suites.restore import RESTORED_COUNTS
 
+PARTIAL = "partial"  # a cell some of whose sequences finished: no figures until all have (never ranked nor judged)
+
 
 @functools.cache
 def started_commit() -> str:
@@ -114,8 +116,10 @@ def finish_cell(cell: dict[str, Any]) -> Path:
     return cell_dir / "summary.json"
 
 
-def run_cell(cell: dict[str, Any], logger: Any = None, force: bool = False) -> Path:
-    """Run one cell; returns its ``summary.json``, or its ``error.json`` when it failed.
+def run_cell(cell: dict[str, Any], logger: Any = None, force: bool = False,
+             sequences: list[str] | None = None) -> Path:
+    """Run one cell; returns its ``summary.json``, or its ``error.json`` when it failed, or its folder when
+    ``sequences`` (only these of its sequences) left others to run: the cell is partial.
 
     Never raises for a method's failure: the traceback goes to ``error.json`` so the
     other cells run on and nothing already written is lost. Finished sequences of a
@@ -130,7 +134,10 @@ def run_cell(cell: dict[str, Any], logger: Any = None, force: bool = False) -> P
         check_models(cell)
         method = make_method(cell["method"], **method_params(cell))
         for name in cell["dataset"]["sequences"]:
-            run_sequence(cell, name, method=method, logger=logger, force=force)
+            if sequences is None or name in sequences:
+                run_sequence(cell, name, method=method, logger=logger, force=force)
+        if not all(sequence_finished(cell, n) for n in cell["dataset"]["sequences"]):
+            return Path(cell["dir"])
         return finish_cell(cell)
     except Exception as exc:  # a failed cell is recorded, never fatal to the suite
         return record_failure(cell, exc, traceback.format_exc())
@@ -238,6 +245,9 @@ def cell_row(cell: dict[str, Any]) -> dict[str, Any]:
     if missing:  # a declared state, not a failure: the row names the command that makes its weights
         return {**base, "oracle": oracle, "imported": imported, "status": "needs training", "error": "; ".join(missing)}
     if state != "failed":  # e.g. another process's part of the suite (--cells), or interrupted: nothing failed
-        return {**base, "oracle": oracle, "imported": imported, "status": "not run", "error": None}
+        names = cell["dataset"]["sequences"]
+        done = sum(sequence_finished(cell, n) for n in names)
+        status = f"{PARTIAL} {done}/{len(names)} sequences" if done else "not run"
+        return {**base, "oracle": oracle, "imported": imported, "status": status, "error": None}
     error = read_json(cell_dir / "error.json")["error"]
     return {**base, "oracle": oracle, "imported": imported, "status": "failed", "error": error}

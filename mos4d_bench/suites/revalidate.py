@@ -28,6 +28,7 @@ from typing import Any
 import pandas as pd
 
 from mos4d_bench.results import read_json, write_json
+from mos4d_bench.suites.cells import PARTIAL
 from mos4d_bench.suites.files import sequence_frames, slug
 from mos4d_bench.suites.identity import method_params, same_config
 from mos4d_bench.suites.intervals import COUNT_COLUMNS, EXACT_COLUMNS, counts_of
@@ -75,6 +76,8 @@ def verdict(cell: dict[str, Any], row: dict[str, Any] | None, counts: pd.DataFra
     status = row.get("status")
     if status == "needs training":
         return Verdict("run", "its models have weights now") if not missing_models(cell) else Verdict("current")
+    if str(status).startswith(PARTIAL):
+        return Verdict("run", f"{status} finished: the others still to run")
     if status not in ("ok", "stale"):
         return Verdict("failed", f"{status} ({row.get('error')})")
     now = cell["fingerprint"]
@@ -152,7 +155,7 @@ class Outcome:
         """The row's ``revalidation`` column."""
         short = commit[:10] + ("-dirty" if commit.endswith("-dirty") else "")
         return {"ok": self.ok, "code": code, "commit": short, "scans": self.scans,
-                "online_scans": self.online_scans, "of": self.of, "steps": self.steps,
+                "online_scans": self.online_scans, "of": self.of, "steps": self.steps, "cpu_s": round(self.cpu_s, 1),
                 **({"first_difference": self.first_difference} if self.first_difference else {})}
 
 

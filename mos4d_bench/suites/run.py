@@ -30,7 +30,8 @@ def cell_ops() -> CellOps:
 def run_suite(suite: str | Path | dict[str, Any], out: str | Path, data: str | Path | None = None, jobs: int = 1,
               on_cell: Callable[[dict[str, Any], Path, int, int], None] | None = None, logger: Any = None,
               log_runs: bool = False, force: bool = False, backend: Any = "local", address: str | None = None,
-              train_missing: bool = False, only: list[str] | None = None) -> pd.DataFrame:
+              train_missing: bool = False, only: list[str] | None = None,
+              sequences: list[str] | None = None) -> pd.DataFrame:
     """Run every unfinished cell of a suite and write ``leaderboard.csv`` / ``.md`` / ``.png`` in ``out``.
 
     Args:
@@ -49,6 +50,8 @@ def run_suite(suite: str | Path | dict[str, Any], out: str | Path, data: str | P
         only: run just the cells whose id matches one of these shell-style patterns (the others
             are left as they are: finished, or shown as not run). Processes or machines sharing
             the output folder can each take a part of a suite this way.
+        sequences: run just these of each cell's sequences; a cell missing others stays ``partial k/n
+            sequences`` (no figures) until a later run, anywhere, finishes it.
 
     Returns:
         The leaderboard (also written), one row per cell, sorted by final IoU.
@@ -76,7 +79,12 @@ def run_suite(suite: str | Path | dict[str, Any], out: str | Path, data: str | P
 
     if isinstance(backend, str):
         backend = make_backend(backend, jobs=jobs, address=address, logger=logger if log_runs else None)
-    backend.run(todo, force, done_one, cell_ops())
+    if sequences is not None:
+        unknown = sorted(set(sequences) - set(suite["dataset"]["sequences"]))
+        if unknown:
+            raise ValueError(f"--sequences {', '.join(unknown)}: not sequences of suite {suite['name']} "
+                             f"({', '.join(suite['dataset']['sequences'])})")
+    backend.run(todo, force, done_one, cell_ops(), sequences=sequences)
     board = suite_board(suite, cells)
     title = f"{suite['name']} v{suite['version']}"
     write_leaderboard(board, out, title=title)

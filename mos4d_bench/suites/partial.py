@@ -1,0 +1,97 @@
+"""Results that accumulate: the finished sequences of unfinished cells, committed beside their table.
+
+A long cell (48 sequences of a slow method) outlives a sitting or a machine. Every leaderboard build
+writes each finished sequence of a ``partial`` cell to ``OUT/NAME.partial/CELL/seq_XX.json.gz``: its
+summary and per-scan rows, under the cell's fingerprint and parameters; a finished cell's files are
+dropped (its row and per-scan counts are in the table then). A clone, or another machine, restores
+the sequences whose fingerprint and parameters are current into its run folder
+(:func:`restore_partial`, by ``leaderboard --only-stale``) and runs only the rest, all of them or a
+``--sequences`` share. One file per sequence: machines that each commit their own share merge without
+conflicts in these files.
+"""
+
+from __future__ import annotations
+
+import gzip
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+from mos4d_bench.results import read_json, to_jsonable, write_json
+from mos4d_bench.suites.cells import PARTIAL, sequence_dir, sequence_finished, shown_params
+from mos4d_bench.suites.files import expand_cells, slug
+from mos4d_bench.suites.restore import comparable
+
+SUFFIX = ".partial"  # OUT/NAME.partial/
+
+
+def ledger_dir(out: str | Path, stem: str) -> Path:
+    return Path(out) / f"{stem}{SUFFIX}"
+
+
+def _entry_path(folder: Path, cell_id: str, sequence: str) -> Path:
+    return folder / slug(cell_id) / f"seq_{slug(sequence)}.json.gz"
+
+
+def _write_gz(path: Path, record: dict[str, Any]) -> None:
+    """Byte-stable (no time stamp in the gzip header): an unchanged sequence keeps its committed bytes."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    data = gzip.compress(json.dumps(to_jsonable(record), sort_keys=True).encode(), mtime=0)
+    if not (path.is_file() and path.read_bytes() == data):
+        path.write_bytes(data)
+
+
+def write_partial(suite: dict[str, Any], board_status: dict[str, str], runs: str | Path, out: str | Path) -> int:
+    """Write the ledger of ``suite``'s partial cells (their finished sequences in ``runs``); returns how many
+    sequences it holds. Files of cells that finished, or are no longer partial, are removed."""
+    folder = ledger_dir(out, Path(suite["path"]).stem)
+    kept: set[Path] = set()
+    for cell in expand_cells(suite, runs, resolve=False):
+        if not str(board_status.get(cell["id"], "")).startswith(PARTIAL):
+            continue
+        for name in cell["dataset"]["sequences"]:
+            if not sequence_finished(cell, name):
+                continue
+            seq = sequence_dir(cell, name)
+            summary = {k: v for k, v in read_json(seq / "summary.json").items() if k != "cell"}
+            path = _entry_path(folder, cell["id"], name)
+            _write_gz(path, {"cell": cell["id"], "sequence": name, "fingerprint": cell["fingerprint"],
+                             "params": shown_params(cell["params"]), "summary": summary,
+                             "per_scan": (seq / "per_scan.csv").read_text()})
+            kept.add(path)
+    if folder.is_dir():
+        for path in folder.rglob("*.json.gz"):
+            if path not in kept:
+                path.unlink()
+        for sub in sorted(folder.iterdir(), reverse=True):
+            if sub.is_dir() and not any(sub.iterdir()):
+                sub.rmdir()
+        if not any(folder.iterdir()):
+            shutil.rmtree(folder)
+    return len(kept)
+
+
+def restore_partial(suite: dict[str, Any], runs: str | Path, out: str | Path, data: str | Path | None = None) -> int:
+    """Write into ``runs`` every committed sequence of ``suite`` whose cell has the fingerprint and parameters
+    the current code gives it and whose folder there is not finished yet; returns how many."""
+    folder = ledger_dir(out, Path(suite["path"]).stem)
+    if not folder.is_dir():
+        return 0
+    restored = 0
+    for cell in expand_cells(suite, runs, data, resolve=False):
+        for name in cell["dataset"]["sequences"]:
+            path = _entry_path(folder, cell["id"], name)
+            if not path.is_file() or sequence_finished(cell, name):
+                continue
+            record = json.loads(gzip.decompress(path.read_bytes()))
+            if record.get("fingerprint", {}).get("sha256") != cell["fingerprint"]["sha256"] \
+                    or comparable(record.get("params")) != comparable(cell["params"]):
+                continue  # made by other code, weights or settings: the sequence runs again
+            seq = sequence_dir(cell, name)
+            seq.mkdir(parents=True, exist_ok=True)
+            (seq / "per_scan.csv").write_text(record["per_scan"])
+            write_json(seq / "summary.json", {**record["summary"], "cell": cell,
+                                              "restored": {"from": str(path)}})  # last: it marks the sequence done
+            restored += 1
+    return restored
