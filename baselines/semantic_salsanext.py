@@ -111,7 +111,9 @@ class SemanticSalsaNext:
         self.class_to_id = np.asarray([classes[c] for c in range(len(classes))], dtype=np.int64)
         self.model = SalsaNext(len(classes), 5)
         self.model.load_state_dict(self.loaded["state"])
-        self.model.to(device).eval()
+        # channels-last convolutions run ~10 % faster on CPU (oneDNN), as lmnet's; the revalidation of the
+        # tables' semantic-movable cells found the same classes on every probed scan.
+        self.model.to(device, memory_format=torch.channels_last).eval()
         self.projection: RangeProjection | None = None
 
     def params(self) -> dict[str, Any]:
@@ -135,7 +137,7 @@ class SemanticSalsaNext:
         h, w = x.shape[-2:]
         with torch.inference_mode():
             batch = F.pad(torch.from_numpy(x)[None].to(self.device), (0, (-w) % 16, 0, (-h) % 16))
-            probs = self.model(batch)[0, :, :h, :w]
+            probs = self.model(batch.contiguous(memory_format=torch.channels_last))[0, :, :h, :w]
         return probs.argmax(0).cpu().numpy()
 
     def predict(self, points: np.ndarray) -> np.ndarray:

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from mos4d_bench.datasets import Sequence
+from mos4d_bench.datasets.poses import describe
 from mos4d_bench.datasets.writer import export_predictions as write_prediction
 from mos4d_bench.env import ReplayEnv
 from mos4d_bench.method import Method, make_method
@@ -121,8 +122,8 @@ class _Clock:
 
 def _check_can_run(method: Method, sequence: Sequence) -> None:
     if method.needs_poses and not sequence.has_poses:
-        raise ValueError(f"method {method.name!r} needs poses, but sequence {sequence.name} has none "
-                         f"(pose source: {sequence.provenance.get('pose_source')})")
+        raise ValueError(f"method {method.name!r} needs poses, but sequence {sequence.name} has none (pose source: "
+                         f"{describe(sequence.provenance.get('pose_source'))}); give --poses kiss-icp or a poses file")
     if method.oracle and not sequence.has_labels:
         raise ValueError(f"method {method.name!r} is an oracle, but sequence {sequence.name} has no labels")
 

@@ -17,6 +17,7 @@ Lightning checkpoints), else the paper's. ``params()`` records each value and
 from __future__ import annotations
 
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -171,6 +172,10 @@ class Mos4dMethod(Method):
         if abs(info.scan_period - self.scan_period) > 0.1 * self.scan_period and self.skip > 1:
             raise ValueError(f"mos4d: sequence {info.name} has a scan period of {info.scan_period:.3f} s, but the "
                              f"window was planned for {self.scan_period} s; pass scan_period={info.scan_period:.3f}")
+        spacing = info.scan_period * self.skip
+        if abs(spacing - self.dt) > 0.1 * self.dt:  # e.g. 2 Hz keyframes: the window spans 5x the time it learned
+            warnings.warn(f"mos4d: sequence {info.name}'s scans are {info.scan_period:.3f} s apart, so the window's "
+                          f"scans are {spacing:.3f} s apart, not the dt = {self.dt} s of its weights", stacklevel=2)
         self.buffer.clear()
         self.filter.clear()
         self._step = 0

@@ -32,7 +32,8 @@ def convert_sequence(seq: Sequence, out: Path, sequence: str, progress: bool = F
     labels are written as raw semantic ids where the source has them (0, ignored, for its
     unlabelled scans), so the SemanticKITTI policy (0/1 ignored, > 250 moving) reads them back.
     """
-    if not seq.has_poses:
+    identity = (seq.provenance.get("pose_source") or {}).get("source") == "identity"
+    if not seq.has_poses and not identity:  # identity: written as such, and read back as such
         raise ValueError(f"{seq.provenance.get('root')}: sequence {seq.name} has no poses; the SemanticKITTI layout "
                          "needs them: add --poses kiss-icp (or a poses file, or identity)")
     final = out / "sequences" / sequence

@@ -7,6 +7,7 @@ subclass, and one line in :data:`DATASETS`. Outside packages register
 
 from __future__ import annotations
 
+import inspect
 from pathlib import Path
 from typing import Any
 
@@ -57,7 +58,10 @@ def open_sequence(root: str | Path, sequence: str | int, format: str = "semantic
     """
     from mos4d_bench.datasets.poses import apply_pose_source
 
-    seq = dataset_class(format)(root, sequence, frames=frames, **kwargs)
+    cls = dataset_class(format)
+    if poses not in (None, "file") and "poses_required" in inspect.signature(cls).parameters:
+        kwargs.setdefault("poses_required", False)  # the format's own poses are only a reference then
+    seq = cls(root, sequence, frames=frames, **kwargs)
     return apply_pose_source(seq, poses, kiss_icp=kiss_icp)
 
 

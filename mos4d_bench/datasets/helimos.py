@@ -61,7 +61,8 @@ class HelimosSequence(Sequence):
     format = "helimos"
     policy = SEMANTICKITTI_POLICY
 
-    def __init__(self, root: str | Path, sequence: str, frames: Any = None, split: str | None = None) -> None:
+    def __init__(self, root: str | Path, sequence: str, frames: Any = None, split: str | None = None, *,
+                 poses_required: bool = True) -> None:
         root = Path(root)
         sensor, _, named_split = str(sequence).partition("/")
         split = split or (named_split.removesuffix(".txt") if named_split else None)
@@ -90,9 +91,11 @@ class HelimosSequence(Sequence):
         self._label_files = [labels.get(f) for f in chosen] if (folder / "labels").is_dir() else None
         provenance["labelled_scans"] = sum(p is not None for p in self._label_files or [])
 
-        tr = read_calib(folder / "calib.txt")["Tr"]
         poses = None
-        if (folder / "poses.txt").is_file():
+        # calib.txt's Tr moves the camera-frame poses.txt: without it (and another pose source) there is no reference.
+        usable = (folder / "poses.txt").is_file() and (poses_required or (folder / "calib.txt").is_file())
+        if usable:
+            tr = read_calib(folder / "calib.txt")["Tr"]
             poses = camera_to_lidar_poses(read_poses(folder / "poses.txt", chosen[-1] + 1)[chosen], tr)
             provenance["pose_source"] = {"source": "file", "file": str(folder / "poses.txt"),
                                          "frame": "camera (inv(Tr) @ P @ Tr)", "calib": str(folder / "calib.txt")}

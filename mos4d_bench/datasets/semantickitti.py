@@ -28,16 +28,31 @@ from mos4d_bench.types import Scan
 DEFAULT_SCAN_PERIOD = 0.1
 
 
-def sequence_dir(root: str | Path, sequence: str | int) -> Path:
-    """``ROOT/sequences/XX``; accepts ``8``, ``"8"`` or ``"08"``."""
-    root = Path(root)
-    name = f"{int(sequence):02d}" if str(sequence).isdigit() else str(sequence)
-    folder = root / "sequences" / name
-    if not folder.is_dir():
-        sequences = root / "sequences"
+def sequence_name(root: str | Path, sequence: str | int) -> str:
+    """The folder under ``ROOT/sequences`` that a sequence id names: as written (``0002``, ``1072``,
+    ``drive_a``), else zero-padded to two digits (``8`` -> ``08``); both existing is ambiguous (one line).
+
+    Raises:
+        DatasetError: neither exists, or both do.
+    """
+    sequences = Path(root) / "sequences"
+    written = str(sequence)
+    candidates = list(dict.fromkeys([written, f"{int(written):02d}" if written.isdigit() else written]))
+    found = [name for name in candidates if (sequences / name).is_dir()]
+    if len(found) > 1:
+        raise DatasetError(f"{sequences}: sequence {written!r} is ambiguous: both {' and '.join(found)} exist; "
+                           "name the folder exactly")
+    if not found:
         known = sorted(p.name for p in sequences.glob("*") if p.is_dir()) if sequences.is_dir() else []
-        raise DatasetError(f"{folder}: no such sequence folder (found: {', '.join(known) or 'no sequences/ folder'})")
-    return folder
+        nor = f"nor {candidates[-1]}; " if len(candidates) > 1 else ""
+        raise DatasetError(f"{sequences / written}: no such sequence folder "
+                           f"({nor}found: {', '.join(known) or 'no sequences/ folder'})")
+    return found[0]
+
+
+def sequence_dir(root: str | Path, sequence: str | int) -> Path:
+    """``ROOT/sequences/XX`` (:func:`sequence_name`: ``0002`` as written, ``8`` as ``08``)."""
+    return Path(root) / "sequences" / sequence_name(root, sequence)
 
 
 class SemanticKittiSequence(Sequence):
@@ -47,7 +62,8 @@ class SemanticKittiSequence(Sequence):
     policy: LabelPolicy = SEMANTICKITTI_POLICY
     calib_required = True
 
-    def __init__(self, root: str | Path, sequence: str | int, frames: Any = None) -> None:
+    def __init__(self, root: str | Path, sequence: str | int, frames: Any = None, *,
+                 poses_required: bool = True) -> None:
         folder = sequence_dir(root, sequence)
         self.folder = folder
         scans = frame_numbers(folder / "velodyne", ".bin")
@@ -72,7 +88,7 @@ class SemanticKittiSequence(Sequence):
         self._extras_files = [extras.get(f) for f in chosen] if extras else None
 
         provenance: dict[str, Any] = {"root": str(Path(root).resolve())}
-        poses, provenance["pose_source"] = self._read_poses(folder, chosen)
+        poses, provenance["pose_source"] = self._read_poses(folder, chosen, poses_required)
         timestamps, provenance["time_source"] = self._read_times(folder, chosen)
         # Writers that know more (the simulator: domain, sensor, seed) leave it in meta.json.
         meta = folder / "meta.json"
@@ -85,21 +101,35 @@ class SemanticKittiSequence(Sequence):
 
     # ------------------------------------------------------------ metadata
 
-    def _read_poses(self, folder: Path, chosen: list[int]) -> tuple[np.ndarray, dict[str, Any]]:
-        calib_path = folder / "calib.txt"
+    def _read_poses(self, folder: Path, chosen: list[int], required: bool = True) -> tuple[np.ndarray | None,
+                                                                                            dict[str, Any]]:
+        """The LiDAR poses of ``poses.txt`` (camera frame, moved by ``calib.txt``'s Tr). Not ``required`` (another
+        pose source replaces them), missing files give none: the sequence's own poses are then only the
+        reference its replacement's errors are measured against, when present."""
+        calib_path, poses_path = folder / "calib.txt", folder / "poses.txt"
+        note = folder / "poses_source.txt"  # tools that write odometry (--pose-noise, SuMa) leave a note
+        kind = note.read_text().strip() if note.is_file() else None
+        if kind == "identity":  # `convert --poses identity`: the file holds no motion
+            return None, {"source": "identity", "file": str(poses_path),
+                          "note": "poses.txt holds identity poses (poses_source.txt: identity)"}
+        usable = poses_path.is_file() and (calib_path.is_file() or not self.calib_required)
+        if not usable:
+            absent = poses_path if not poses_path.is_file() else calib_path
+            if required:
+                raise DatasetError(f"{absent}: {'poses' if absent == poses_path else 'calibration'} file is missing "
+                                   "(the format's own poses need it); give --poses kiss-icp, identity or a poses file "
+                                   "to run without it")
+            return None, {"source": "file", "note": f"no {absent.name}: the sequence's own poses are not available"}
         if calib_path.is_file() or self.calib_required:
             tr = read_calib(calib_path)["Tr"]
             calib_note = str(calib_path)
         else:
             tr = np.eye(4)
             calib_note = "missing calib.txt: identity Tr assumed"
-        poses_path = folder / "poses.txt"
         cam = read_poses(poses_path, chosen[-1] + 1)
         source = {"file": str(poses_path), "frame": "camera (inv(Tr) @ P @ Tr)", "calib": calib_note}
-        # Tools that write odometry poses (the simulator's --pose-noise, SuMa) leave a note.
-        note = folder / "poses_source.txt"
-        if note.is_file():
-            source["kind"] = note.read_text().strip()
+        if kind:
+            source["kind"] = kind
         return camera_to_lidar_poses(cam[chosen], tr), source
 
     def _read_times(self, folder: Path, chosen: list[int]) -> tuple[np.ndarray, str]:

@@ -190,8 +190,8 @@ class SyntheticSequence(SemanticKittiSequence):
     named_pose_sources = ("odometry",)
 
     def __init__(self, root: str | Path, sequence: str | int, frames: Any = None, preset: str = "default",
-                 sensor: str | None = None) -> None:
-        super().__init__(resolve_root(root, preset, sensor), sequence, frames=frames)
+                 sensor: str | None = None, *, poses_required: bool = True) -> None:
+        super().__init__(resolve_root(root, preset, sensor), sequence, frames=frames, poses_required=poses_required)
         parsed = None if (Path(root) / "sequences").is_dir() else parse_name(str(root))
         self.provenance["synthetic"] = {"root_name": str(root), "preset": (parsed and parsed[0]) or preset}
         meta = self.provenance.get("meta") or {}

@@ -87,6 +87,7 @@ class RealismAccumulator:
         self.labelled = self.moving = 0
         self.labels_seen = False
         self.movers: list[int] | None = None
+        self.instance_ids_seen = False  # labels without instance ids (all 0) cannot count movers
         self.moving_points: list[int] = []
         self.mover_speeds: list[float] = []
         self.speed_source: str | None = None
@@ -159,6 +160,7 @@ class RealismAccumulator:
             return
         inst = scan.instance[moving]
         ids = np.unique(inst[inst > 0])
+        self.instance_ids_seen |= bool(len(ids))
         self.movers = (self.movers or []) + [len(ids)]
         speed = scan.extras.get("speed") if scan.extras else None
         if speed is not None:
@@ -253,10 +255,12 @@ class RealismAccumulator:
     def _moving(self) -> dict | None:
         if not self.labels_seen:
             return None
+        # Moving points that carry no instance id (labels written without them): movers are not countable.
+        movers = self.movers if self.movers is not None and (self.instance_ids_seen or not self.moving) else None
         out = {"share_of_labelled": _r(self.moving / self.labelled, 5) if self.labelled else None,
                "points_per_scan": round(float(np.mean(self.moving_points)), 1),
-               "movers_per_scan": round(float(np.mean(self.movers)), 2) if self.movers is not None else None,
-               "scans_with_movers": _r(np.mean(np.array(self.movers) > 0), 3) if self.movers is not None else None,
+               "movers_per_scan": round(float(np.mean(movers)), 2) if movers is not None else None,
+               "scans_with_movers": _r(np.mean(np.array(movers) > 0), 3) if movers is not None else None,
                "speed": None}
         if self.mover_speeds:
             s = np.array(self.mover_speeds)

@@ -25,6 +25,7 @@ import numpy as np
 
 from mos4d_bench.datasets.base import resolve_frames
 from mos4d_bench.datasets.kitti_io import DatasetError, frame_numbers
+from mos4d_bench.datasets.semantickitti import sequence_name
 from mos4d_bench.scoring.confusion import iou
 
 # learning_map of semantic-kitti-mos.yaml: the ids it maps to "static"; 0/1 unlabeled, 251..259 moving.
@@ -101,10 +102,6 @@ def count_scan(label_class: np.ndarray, pred_class: np.ndarray) -> tuple[int, in
     return tp, int(np.count_nonzero(pred)) - tp, int(np.count_nonzero(truth)) - tp
 
 
-def _sequence_folder(root: Path, sequence: str) -> str:
-    return f"{int(sequence):02d}" if str(sequence).isdigit() else str(sequence)
-
-
 def score_sequence(data_root: str | Path, pred_root: str | Path, sequence: str, format: str = "semantickitti",
                    frames: Any = None) -> dict[str, Any]:
     """Score one sequence's ``predictions/`` against its ``labels/``; raises :class:`DatasetError` on any mismatch.
@@ -112,7 +109,7 @@ def score_sequence(data_root: str | Path, pred_root: str | Path, sequence: str, 
     ``frames`` (a ``(start, stop)`` pair, stop exclusive, or a slice) scores only those frames,
     e.g. the range a ``run --frames a:b --export-predictions`` wrote.
     """
-    name = _sequence_folder(Path(data_root), sequence)
+    name = sequence_name(data_root, sequence)
     label_dir = Path(data_root) / "sequences" / name / "labels"
     pred_dir = Path(pred_root) / "sequences" / name / "predictions"
     labels = frame_numbers(label_dir, ".label")

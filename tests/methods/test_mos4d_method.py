@@ -123,3 +123,14 @@ def test_logit_cache_gives_identical_results_for_every_prior(weights, tmp_path):
     other = run(f"mos4d:n_scans=3,prior=0.9,weights={weights},cache={cache}", seq)
     assert len(sorted(cache.rglob("*.npy"))) == 5  # a new prior reuses the network's outputs
     assert other["iou_online"] == base["iou_online"]
+
+
+def test_a_sequence_slower_than_the_window_dt_is_said(tmp_path):
+    """2 Hz keyframes (real nuScenes samples): the window's scans are 0.5 s apart, not the weights' 0.1 s."""
+    from mos4d_bench.datasets import open_sequence
+    from mos4d_bench.runner import run
+    from mos4d_bench.testing import write_toy_sequence
+
+    root = write_toy_sequence(tmp_path, "00", n_scans=3, n_points=200, scan_period=0.5)
+    with pytest.warns(UserWarning, match=r"scans are 0.500 s apart, not the dt = 0.1 s of its weights"):
+        run("mos4d", open_sequence(root, "00"))

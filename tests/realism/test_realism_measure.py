@@ -68,6 +68,17 @@ def test_simulator_speeds_win_over_centroids_and_a_standing_ego():
     assert s["ego"]["stop_share"] == 1.0
 
 
+def test_labels_without_instance_ids_cannot_count_movers():
+    scans = []
+    for k in range(3):
+        sc = scene(k, 8.0 + 0.1 * k)
+        sc.instance = np.zeros(len(sc.points), np.uint16)  # a .label written without instance ids
+        scans.append(sc)
+    m = measure([scans])["moving"]
+    assert m["share_of_labelled"] == pytest.approx(50 / 450, abs=1e-4)  # what the labels can give
+    assert m["movers_per_scan"] is None and m["scans_with_movers"] is None and m["speed"] is None
+
+
 def test_unlabelled_data_has_no_label_statistics():
     s = measure([[scene(k, 8.0, with_labels=False) for k in range(3)]])
     assert s["classes"] is None and s["moving"] is None and s["ground"] is None
