@@ -21,6 +21,7 @@ from mos4d_bench.report.leaderboard import SCANS_SUFFIX, build, leaderboard_suit
 from mos4d_bench.results import write_json
 from mos4d_bench.suites import expand_cells, find_suite, load_suite
 from mos4d_bench.suites.cells import ran_fingerprint
+from mos4d_bench.suites.partial import restore_partial
 from mos4d_bench.suites.restore import Committed, write_restored
 from mos4d_bench.suites.revalidate import Outcome, revalidate_cell, verdict
 
@@ -41,6 +42,7 @@ def _restore_suite(suite: dict[str, Any], runs: Path, committed: Committed, data
                    updates: dict[str, tuple[dict[str, Any], dict[str, Any]]]) -> None:
     """Every committed cell of ``suite`` as a folder in ``runs``: current rows as they are, ``updates``
     (fingerprint, figures) as revalidated, other finished rows with the fingerprint they ran under (stale)."""
+    restore_partial(suite, runs, committed.table.parent, data)  # partial cells stay partial, none of it lost
     for cell in expand_cells(suite, runs, data, resolve=False):
         row = committed.rows.get(cell["id"])
         if row is None:

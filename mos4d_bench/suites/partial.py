@@ -3,7 +3,8 @@
 A long cell (48 sequences of a slow method) outlives a sitting or a machine. Every leaderboard build
 writes each finished sequence of a ``partial`` cell to ``OUT/NAME.partial/CELL/seq_XX.json.gz``: its
 summary and per-scan rows, under the cell's fingerprint and parameters; a finished cell's files are
-dropped (its row and per-scan counts are in the table then). A clone, or another machine, restores
+dropped (its row and per-scan counts are in the table then), files of other code stay until their
+sequence runs again. A clone, or another machine, restores
 the sequences whose fingerprint and parameters are current into its run folder
 (:func:`restore_partial`, by ``leaderboard --only-stale``) and runs only the rest, all of them or a
 ``--sequences`` share. One file per sequence: machines that each commit their own share merge without
@@ -43,33 +44,37 @@ def _write_gz(path: Path, record: dict[str, Any]) -> None:
 
 
 def write_partial(suite: dict[str, Any], board_status: dict[str, str], runs: str | Path, out: str | Path) -> int:
-    """Write the ledger of ``suite``'s partial cells (their finished sequences in ``runs``); returns how many
-    sequences it holds. Files of cells that finished, or are no longer partial, are removed."""
+    """Add the finished sequences in ``runs`` of ``suite``'s partial cells to its ledger; returns how many
+    sequences the ledger holds. A finished cell's files go (its row holds it now), and a removed cell's;
+    others stay, those of other code included (never taken back, and replaced when their sequence runs
+    again), so a build that did not run a cell's sequences loses none of them."""
     folder = ledger_dir(out, Path(suite["path"]).stem)
-    kept: set[Path] = set()
-    for cell in expand_cells(suite, runs, resolve=False):
-        if not str(board_status.get(cell["id"], "")).startswith(PARTIAL):
+    cells = expand_cells(suite, runs, resolve=False)
+    for cell in cells:
+        status = str(board_status.get(cell["id"], ""))
+        if status == "ok":
+            shutil.rmtree(folder / slug(cell["id"]), ignore_errors=True)
+        if not status.startswith(PARTIAL):
             continue
         for name in cell["dataset"]["sequences"]:
-            if not sequence_finished(cell, name):
-                continue
             seq = sequence_dir(cell, name)
+            if not sequence_finished(cell, name) or read_json(seq / "summary.json").get("restored"):
+                continue  # not run, or taken from this very ledger
             summary = {k: v for k, v in read_json(seq / "summary.json").items() if k != "cell"}
-            path = _entry_path(folder, cell["id"], name)
-            _write_gz(path, {"cell": cell["id"], "sequence": name, "fingerprint": cell["fingerprint"],
-                             "params": shown_params(cell["params"]), "summary": summary,
-                             "per_scan": (seq / "per_scan.csv").read_text()})
-            kept.add(path)
-    if folder.is_dir():
-        for path in folder.rglob("*.json.gz"):
-            if path not in kept:
-                path.unlink()
-        for sub in sorted(folder.iterdir(), reverse=True):
-            if sub.is_dir() and not any(sub.iterdir()):
-                sub.rmdir()
-        if not any(folder.iterdir()):
-            shutil.rmtree(folder)
-    return len(kept)
+            _write_gz(_entry_path(folder, cell["id"], name),
+                      {"cell": cell["id"], "sequence": name, "fingerprint": cell["fingerprint"],
+                       "params": shown_params(cell["params"]), "summary": summary,
+                       "per_scan": (seq / "per_scan.csv").read_text()})
+    if not folder.is_dir():
+        return 0
+    known = {slug(c["id"]) for c in cells}
+    for sub in folder.iterdir():
+        if sub.is_dir() and (sub.name not in known or not any(sub.iterdir())):
+            shutil.rmtree(sub)
+    held = len(list(folder.rglob("*.json.gz")))
+    if not held:
+        shutil.rmtree(folder)
+    return held
 
 
 def restore_partial(suite: dict[str, Any], runs: str | Path, out: str | Path, data: str | Path | None = None) -> int:

@@ -66,6 +66,11 @@ def test_a_cell_finished_over_sittings_on_fresh_clones_equals_one_full_run(toy):
     code = CliRunner().invoke(app, ["leaderboard", "--check", "--suites", str(tmp / "toy-partial.toml"),
                                     "--out", str(tmp / "lb")])
     assert code.exit_code == 1 and "random: run (partial 1/3 sequences finished" in code.output
+    # A build that runs none of a cell's sequences (another cell only, without --only-stale) loses none of them.
+    table, ran, _ = build("lb", "runs-x", "--cells", "oracle", "--sequences", "02")
+    assert ran == ["02"] and table.loc["random", "status"] == "not run"
+    assert (ledger / "random" / "seq_00.json.gz").is_file() and (ledger / "oracle" / "seq_00.json.gz").is_file()
+    (ledger / "oracle" / "seq_02.json.gz").unlink()  # as if that sitting had not happened
     # Sitting 2, a fresh clone (no run folders): 00 is taken from the ledger, 01 runs.
     table, ran, said = build("lb", "runs-2", "--only-stale", "--sequences", "01")
     assert ran == ["01", "01"] and "2 finished sequence(s) of unfinished cells taken from the committed" in said
