@@ -1,7 +1,7 @@
 """``compare``: two runs (or suite cells) side by side on the same scans, with the paired interval of their difference.
 
 Both runs' per-scan counts (:func:`mos4d_bench.results.per_scan`) go through the *same*
-moving-block bootstrap resamples (:mod:`mos4d_bench.scoring.bootstrap`), so the interval of
+circular block bootstrap resamples (:mod:`mos4d_bench.scoring.bootstrap`), so the interval of
 IoU_A - IoU_B leaves out what the scans have in common. Runs scored on different scans (other
 sequences, frames, point counts or evaluation range) are refused: their IoUs are not paired.
 """

@@ -1,10 +1,16 @@
-"""Intervals on IoU_MOS: a moving-block bootstrap over scans, paired across methods.
+"""Intervals on IoU_MOS: a circular block bootstrap over scans, paired across methods.
 
 IoU_MOS is a ratio of sums over scans, and neighbouring scans see the same objects, so
 scans are resampled in blocks of consecutive scans (within each sequence) rather than one
 by one; a resample's IoU is its summed TP over its summed TP + FP + FN. Two methods scored
 on the same scans are compared with the *same* resamples (paired), so the interval of their
 difference excludes what the scans have in common.
+
+Blocks wrap round the end of their sequence (Politis and Romano's circular block bootstrap):
+every scan is drawn equally often. Without the wrap (the moving-block bootstrap) a sequence's
+first and last ``block - 1`` scans are drawn less often than its middle, which biases short
+sequences badly: on a real 40-scan sequence whose first half scored 0.46 and second 0.31, the
+interval came out [0.14, 0.38] around an IoU of 0.41.
 
 >>> import numpy as np
 >>> w = resample_weights([6], block=2, resamples=200, seed=0)
@@ -36,16 +42,17 @@ class Bootstrap:
     seed: int = 0
 
     def describe(self) -> str:
-        return (f"{self.level:.0%} moving-block bootstrap over scans: blocks of {self.block} consecutive scans "
-                f"within each sequence, {self.resamples} resamples, paired across methods")
+        return (f"{self.level:.0%} circular block bootstrap over scans: blocks of {self.block} consecutive scans "
+                f"within each sequence (wrapping round its end), {self.resamples} resamples, paired across methods")
 
 
 def resample_weights(lengths: list[int], block: int = BLOCK, resamples: int = RESAMPLES, seed: int = 0) -> np.ndarray:
     """(resamples, sum(lengths)) counts: how often each scan appears in each resample.
 
     Each sequence of n scans is rebuilt from ceil(n / block) blocks whose starts are drawn
-    uniformly from the n - block + 1 possible ones (the whole sequence when n <= block),
-    then cut to n scans, so every resample has the size of the data.
+    uniformly from its n scans, a block running on past the last scan to the first (the whole
+    sequence when n <= block), then cut to n scans, so every resample has the size of the data
+    and every scan the same chance to be drawn.
     """
     rng = np.random.default_rng(seed)
     columns = []
@@ -56,8 +63,8 @@ def resample_weights(lengths: list[int], block: int = BLOCK, resamples: int = RE
             continue
         size = min(block, n)
         k = -(-n // size)
-        starts = rng.integers(0, n - size + 1, size=(resamples, k))
-        picked = (starts[:, :, None] + np.arange(size)[None, None, :]).reshape(resamples, -1)[:, :n]
+        starts = rng.integers(0, n, size=(resamples, k))
+        picked = ((starts[:, :, None] + np.arange(size)[None, None, :]) % n).reshape(resamples, -1)[:, :n]
         rows = np.repeat(np.arange(resamples), n)
         np.add.at(weights, (rows, picked.ravel()), 1)
         columns.append(weights)

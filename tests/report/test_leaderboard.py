@@ -132,7 +132,7 @@ def test_claims_hold_only_when_the_paired_interval_excludes_zero(tmp_path):
     # The oracle is excluded as a rival; a perfect method beats the random rival on every resample.
     claims, table = claims_of(tmp_path, "oracle", "{}")
     assert "**holds**" in claims and "vs rival +" in claims and "on 16 test scans" in claims
-    assert "intervals: 95% moving-block bootstrap over scans: blocks of 2" in table and "widest half-width" in table
+    assert "intervals: 95% circular block bootstrap over scans: blocks of 2" in table and "widest half-width" in table
     # Random labels against random labels of another seed: no side wins on every resample.
     claims, _ = claims_of(tmp_path, "random", "{ p = 0.1, seed = 7 }")
     assert "**inconclusive**" in claims
