@@ -8,6 +8,7 @@ for context with the load average; the last line holds the ``key=value`` figures
 
 from __future__ import annotations
 
+import argparse
 import os
 import platform
 import statistics
@@ -22,6 +23,20 @@ def load_average() -> str:
     if not hasattr(os, "getloadavg"):
         return "n/a"
     return " ".join(f"{v:.2f}" for v in os.getloadavg())
+
+
+def parse(parser: argparse.ArgumentParser, quick: dict[str, object]) -> argparse.Namespace:
+    """The script's arguments, with ``--quick``: seconds on small data (``quick`` sets those arguments).
+
+    CI runs every benchmark with ``--quick`` so that none of them rots; its figures are not judged.
+    """
+    parser.add_argument("--quick", action="store_true",
+                        help="seconds on small data, to check the script runs (its figures mean nothing)")
+    args = parser.parse_args()
+    if args.quick:
+        for key, value in quick.items():
+            setattr(args, key, value)
+    return args
 
 
 def header(extra: str = "") -> None:

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from _common import finish, parse
 
 from mos4d_bench.baselines.lmnet.method import LMNetMethod
 from mos4d_bench.datasets import open_sequence
@@ -88,7 +89,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1, help="torch threads (lmnet)")
     parser.add_argument("--method", action="append",
                         help="a method spec (repeatable; default: sceneflow, movable, lmnet)")
-    args = parser.parse_args()
+    args = parse(parser, quick={"scans": 3})
     torch.set_num_threads(args.threads)
     with tempfile.TemporaryDirectory() as tmp:
         if args.data is None:
@@ -99,6 +100,7 @@ def main() -> None:
             where = f"{args.data} ({args.format}) sequence {args.sequence}"
         n_points = int(np.mean([len(seq[i]) for i in range(min(3, len(seq)))]))
         print(f"{where}: {len(seq)} scans, ~{n_points} points per scan, torch threads {args.threads}")
+        figures = {}
         for spec in args.method or ["sceneflow", "movable", "lmnet"]:
             if spec.startswith("lmnet") and "weights=" not in spec and not LMNetMethod.available():
                 print(f"{spec:<12} skipped: no shipped weights")
@@ -106,6 +108,8 @@ def main() -> None:
             s = run(spec, seq)
             print(f"{spec:<12} latency ms mean {s['latency_ms_mean']:7.1f}  p50 {s['latency_ms_p50']:7.1f}  "
                   f"p90 {s['latency_ms_p90']:7.1f}  IoU {s['iou_final']:.3f}  peak RSS {s['peak_rss_mb']:.0f} MiB")
+            figures[f"p50_ms_{spec.partition(':')[0]}"] = s["latency_ms_p50"]
+    finish(**figures)
 
 
 if __name__ == "__main__":

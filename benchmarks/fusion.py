@@ -26,7 +26,7 @@ import statistics
 import time
 
 import numpy as np
-from _common import describe, finish, header, paired_ratio
+from _common import describe, finish, header, paired_ratio, parse
 
 from mos4d_bench.methods.mos4d.fusion import BayesFilter, logit, sigmoid
 
@@ -36,7 +36,7 @@ def main() -> None:
     parser.add_argument("--scans", type=int, default=10)
     parser.add_argument("--points", type=int, default=120_000)
     parser.add_argument("--steps", type=int, default=200)
-    args = parser.parse_args()
+    args = parse(parser, quick={"scans": 3, "points": 5000, "steps": 5})
     header()
     rng = np.random.default_rng(0)
     logits = [rng.normal(size=args.points).astype(np.float32) for _ in range(args.scans)]

@@ -67,7 +67,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
-from _common import header, key_values  # noqa: E402
+from _common import header, key_values, parse  # noqa: E402
 from _lidar_window import lidar_scans, lidar_window, window_voxels  # noqa: E402
 
 from mos4d_bench.method import SequenceInfo  # noqa: E402
@@ -123,9 +123,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--skip-tests", action="store_true")
-    args = parser.parse_args()
+    args = parse(parser, quick={"repeats": 2, "skip_tests": True})
     if not torch.cuda.is_available():
         print("no CUDA GPU visible to torch: no GPU figures (nothing is estimated or faked)")
+        if args.quick:  # CI's check that the script runs: no GPU is an answer, not a failure
+            print("gpu=none")
+            raise SystemExit(0)
         raise SystemExit(1)
     cuda = torch.device("cuda")
     card = torch.cuda.get_device_name(0)

@@ -32,7 +32,7 @@ import tempfile
 import time
 
 import numpy as np
-from _common import finish, header, paired_ratio
+from _common import finish, header, paired_ratio, parse
 
 from mos4d_bench.datasets.base import Sequence
 from mos4d_bench.env import ReplayEnv
@@ -166,7 +166,8 @@ def main() -> None:
     parser.add_argument("--points", type=int, default=120_000)
     parser.add_argument("--steps", type=int, default=300)
     parser.add_argument("--child-rss", type=int, default=None, help=argparse.SUPPRESS)
-    args = parser.parse_args()
+    parser.add_argument("--rss-scans", default="200,2000", help=argparse.SUPPRESS)
+    args = parse(parser, quick={"points": 5000, "steps": 10, "rss_scans": "5,20"})
     if args.child_rss is not None:
         child_rss(args.child_rss, args.points)
         return
@@ -176,7 +177,7 @@ def main() -> None:
                     ("bare numpy, totals only (no breakdowns)", ms["totals"])):
         print(f"{name}, {args.points} points/scan, {len(t)} steps: p50 {np.median(t):.3f} ms, "
               f"mean {t.mean():.3f} ms, p90 {np.percentile(t, 90):.3f} ms, max {t.max():.3f} ms")
-    small, large = measure_rss(200, args.points), measure_rss(2000, args.points)
+    small, large = (measure_rss(int(n), args.points) for n in args.rss_scans.split(","))
     for r in (small, large):
         print(f"run static over {r['n_scans']} in-memory scans: peak RSS {r['peak_rss_mb']:.1f} MB "
               f"({r['wall_s']:.1f} s, {r['n_scored']} scans scored)")

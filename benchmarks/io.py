@@ -10,7 +10,7 @@ is warm after the first pass: this measures the reader, not the disk.
 The last line is ``ratio_vs_numpy=<r> scans_per_s=<s> numpy_scans_per_s=<s>``: ``r`` the
 reader's scans/s over the reference's (the median over paired passes; goal >= 0.8).
 
-    python benchmarks/io.py [--scans 100] [--points 120000] [--repeats 7]
+    python benchmarks/io.py [--scans 100] [--points 120000] [--repeats 7] [--quick]
 """
 
 import argparse
@@ -18,7 +18,7 @@ import statistics
 import tempfile
 
 import numpy as np
-from _common import describe, finish, header, interleaved, paired_ratio
+from _common import describe, finish, header, interleaved, paired_ratio, parse
 
 from mos4d_bench.datasets import open_sequence
 from mos4d_bench.datasets.base import SEMANTICKITTI_POLICY
@@ -30,7 +30,7 @@ def main() -> None:
     parser.add_argument("--scans", type=int, default=100)
     parser.add_argument("--points", type=int, default=120_000)
     parser.add_argument("--repeats", type=int, default=7)
-    args = parser.parse_args()
+    args = parse(parser, quick={"scans": 3, "points": 5000, "repeats": 2})
     header()
 
     rng = np.random.default_rng(0)
@@ -43,7 +43,7 @@ def main() -> None:
                 pose[0, 3] = i
                 w.add(points, pose, 0.1 * i, remission=points[:, 0], semantic=semantic, instance=semantic)
         seq = open_sequence(root, "00")
-        files = [(str(seq.scan_path(i)), str(seq._label_files[i])) for i in range(len(seq))]
+        files = [(str(seq.source_files()[i]), str(seq._label_files[i])) for i in range(len(seq))]
         table = SEMANTICKITTI_POLICY._table  # the same lookup table the reader uses
 
         def reader() -> int:

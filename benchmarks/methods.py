@@ -30,10 +30,11 @@ import time
 
 import numpy as np
 import torch
+from _common import parse
 
 from mos4d_bench.checks import method_availability
 from mos4d_bench.datasets import open_sequence
-from mos4d_bench.datasets.synthetic import COMPLETE, PRESETS, cache_dir
+from mos4d_bench.datasets.synthetic import COMPLETE, PRESETS, cached_root
 from mos4d_bench.env import ReplayEnv
 from mos4d_bench.method import available_methods, make_method, method_class
 from mos4d_bench.scoring.latency import LatencyRecorder, load_average
@@ -60,12 +61,12 @@ def open_scans(args: argparse.Namespace, tmp: str):
     if args.data not in (None, "default"):
         seq = open_sequence(args.data, args.sequence, format=args.format, frames=(0, n))
         return seq, f"{args.data} ({args.format}) sequence {args.sequence}"
-    cached = cache_dir() / "synthetic" / f"default-urban-hdl64-w{WORLD_VERSION}"
-    if (cached / COMPLETE).is_file():
+    cached = cached_root("urban", "hdl64", "default")
+    if args.azimuth is None and (cached / COMPLETE).is_file():
         return (open_sequence(cached, args.sequence, format="synthetic", frames=(0, n)),
                 f"synthetic default world (v{WORLD_VERSION}) sequence {args.sequence}")
     simulate(tmp, domain="urban", sensor="hdl64", sequences=[args.sequence], n_scans=n,
-             seed=PRESETS["default"]["seed"], progress=False)
+             seed=PRESETS["default"]["seed"], azimuth=args.azimuth, progress=False)
     return open_sequence(tmp, args.sequence, format="synthetic"), f"{n} simulated urban hdl64 scans (world not cached)"
 
 
@@ -108,7 +109,8 @@ def main() -> None:
     parser.add_argument("--warmup", type=int, default=2, help="scans stepped before timing starts")
     parser.add_argument("--threads", default="1,2", help="torch thread counts, each with its own instances")
     parser.add_argument("--method", action="append", help="a method spec (repeatable; default: every non-oracle one)")
-    args = parser.parse_args()
+    parser.add_argument("--azimuth", type=int, default=None, help="azimuth steps of simulated scans (default: 2048)")
+    args = parse(parser, quick={"scans": 1, "warmup": 1, "threads": "1", "azimuth": 256})
     specs = args.method or default_specs()
     threads = [int(t) for t in args.threads.split(",")]
     with tempfile.TemporaryDirectory() as tmp:
@@ -147,6 +149,9 @@ def main() -> None:
         figures[f"ratio_{r.key}"] = f"{ratio:.3g}"
     print(f"ms per step; ratio = p50 / p50 of {reference.key} (the fastest learned method at {reference.threads} "
           f"thread{'s' if reference.threads > 1 else ''}); load {load_start} -> {load_end}")
+    p50 = {r.key: r.recorder.summary()["latency_ms_p50"] for r in runs}
+    if "semantic-movable_t1" in p50 and "lmnet_t1" in p50:  # two SalsaNext-sized range-image networks
+        figures["semantic_vs_lmnet"] = f"{p50['semantic-movable_t1'] / p50['lmnet_t1']:.3g}"
     print(" ".join([f"reference={reference.key}", *(f"{k}={v}" for k, v in figures.items()),
                     f"load_start={load_start}", f"load_end={load_end}"]))
 

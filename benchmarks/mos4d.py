@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from _common import finish, header, paired_ratio
+from _common import finish, header, paired_ratio, parse
 
 from mos4d_bench.datasets import open_sequence
 from mos4d_bench.method import SequenceInfo
@@ -69,10 +69,11 @@ def main() -> None:
     parser.add_argument("--voxel", type=float, default=0.1)
     parser.add_argument("--weights", default=None)
     parser.add_argument("--device", default="cpu")
-    args = parser.parse_args()
+    parser.add_argument("--preset", default="default", help="the synthetic world's preset (tiny: small scans)")
+    args = parse(parser, quick={"scans": 3, "n_scans": 2, "voxel": 0.2, "preset": "tiny"})
     header(f"torch {torch.__version__}, {torch.get_num_threads()} threads, device {args.device}, "
            f"OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY')}")
-    seq = open_sequence("default", "08", format="synthetic", frames=(0, args.scans))
+    seq = open_sequence("default", "08", format="synthetic", frames=(0, args.scans), preset=args.preset)
     tmp = tempfile.TemporaryDirectory()
     weights = args.weights
     if weights is None:

@@ -27,6 +27,7 @@ import tempfile
 import time
 
 import numpy as np
+from _common import parse
 
 from mos4d_bench.datasets.writer import SequenceWriter
 from mos4d_bench.sim.raycast import CASTERS
@@ -61,7 +62,7 @@ def main() -> None:
     parser.add_argument("--traffic", default="rich")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--warp", action="store_true", help="Also time NVIDIA Warp (pip install warp-lang).")
-    args = parser.parse_args()
+    args = parse(parser, quick={"scans": 2, "azimuth": 256})
 
     results = {}
     for engine in ["embree"] + (["warp"] if args.warp else []):

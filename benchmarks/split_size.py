@@ -11,6 +11,8 @@ sequence is simulated into a temporary folder and removed once scored; ``--jobs`
 
     python benchmarks/split_size.py [--method sceneflow] [--count 60] [--jobs 2] [--target 0.02]
     python benchmarks/split_size.py --count 3 --scans 60 --azimuth 512      # a quick look
+    python benchmarks/split_size.py --cell runs/leaderboard/synthetic-benchmark-large-v1/sceneflow
+                                    # the counts a suite's cell already has (seq_XX/per_scan.csv), in its order
 
 Sequences 11-14 are the default preset's test split, scan for scan (a sequence depends only on its
 id, length and seed), so k = 4 reproduces Table I's sceneflow row.
@@ -30,6 +32,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import pandas as pd
+from _common import parse
 
 from mos4d_bench.datasets.synthetic import PRESETS
 
@@ -76,12 +79,23 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--target", type=float, default=0.02)
     parser.add_argument("--at", type=int, default=48, help="Also print the half-width at this many sequences.")
-    args = parser.parse_args()
+    parser.add_argument("--cell", type=Path, default=None,
+                        help="A finished suite cell folder: read its sequences' per-scan counts, simulate nothing.")
+    args = parse(parser, quick={"count": 2, "scans": 20, "azimuth": 256, "at": 2, "jobs": 1})
 
-    sequences = [f"{i:02d}" for i in range(args.first, args.first + args.count)]
-    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        frame = pd.concat(pool.map(score_sequence, [(args.method, s, args.scans, args.azimuth) for s in sequences]),
-                          ignore_index=True)
+    if args.cell is not None:
+        from mos4d_bench.results import read_json
+        from mos4d_bench.suites.intervals import scan_counts
+
+        sequences = [str(s) for s in read_json(args.cell / "summary.json")["sequences"]]
+        frame = scan_counts(args.cell, sequences)
+        args.method = read_json(args.cell / "summary.json")["method"]["name"]
+        args.scans = len(frame) // len(sequences)
+    else:
+        sequences = [f"{i:02d}" for i in range(args.first, args.first + args.count)]
+        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+            frame = pd.concat(pool.map(score_sequence, [(args.method, s, args.scans, args.azimuth)
+                                                        for s in sequences]), ignore_index=True)
     first, needed, at_k = None, None, None
     print(f"{args.method}: final IoU_MOS and its 95 % half-width over the first k sequences ({args.scans} scans each)")
     for k in range(1, len(sequences) + 1):

@@ -28,7 +28,7 @@ import time
 
 import numpy as np
 import torch
-from _common import finish, header, paired_ratio
+from _common import finish, header, paired_ratio, parse
 
 from mos4d_bench.datasets import open_sequence
 from mos4d_bench.methods.mos4d.loader import ScanCache, augment, prefetch, window_sample
@@ -89,11 +89,12 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=6, help="timed steps per configuration (after one warm-up)")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args()
+    parser.add_argument("--preset", default="default", help="the synthetic world's preset (tiny: small scans)")
+    args = parse(parser, quick={"steps": 1, "preset": "tiny"})
     torch.set_num_threads(args.threads)
     header(f"torch {torch.__version__}, {torch.get_num_threads()} threads, "
            f"OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY')}")
-    seqs = [open_sequence("default", s, format="synthetic") for s in ("00", "01", "02", "03")]
+    seqs = [open_sequence("default", s, format="synthetic", preset=args.preset) for s in ("00", "01", "02", "03")]
     print(f"default synthetic world {seqs[0].provenance.get('root')}: {sum(len(s) for s in seqs)} training scans")
     first = max(c["n_scans"] for c in CONFIGS.values()) - 1
     ends = [(k, i) for k, s in enumerate(seqs) for i in range(first, len(s))]
