@@ -104,3 +104,15 @@ def test_an_unknown_sequence_is_one_line(toy):
     res = CliRunner().invoke(app, ["leaderboard", "--suites", str(tmp / "toy-partial.toml"), "--out", str(tmp / "lb"),
                                    "--runs", str(tmp / "r"), "--sequences", "07"])
     assert res.exit_code == 2 and "--sequences 07: not sequences of suite toy-partial" in res.output
+
+
+def test_a_share_on_the_process_pool_leaves_cells_partial_not_failed(toy):
+    _, tmp = toy
+    out = tmp / "pool"
+    res = CliRunner().invoke(app, ["suite", str(tmp / "toy-partial.toml"), "--out", str(out), "--jobs", "2",
+                                   "--sequences", "00,02"])
+    assert res.exit_code == 0, res.output
+    board = pd.read_csv(out / "leaderboard.csv").set_index("cell")
+    assert set(board["status"]) == {"partial 2/3 sequences"}
+    assert not any(out.glob("*/error.json")) and not any(out.glob("*/summary.json"))
+    assert sorted(p.parent.name for p in out.glob("*/seq_*/summary.json")) == ["seq_00", "seq_00", "seq_02", "seq_02"]
