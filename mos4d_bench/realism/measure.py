@@ -23,6 +23,10 @@ import numpy as np
 
 from mos4d_bench.realism.classes import GROUND_IDS, N_IDS, UNLABELED_IDS, folded, name
 
+# LiDAR-MOS's label files (and converters that follow them) hold only 9 static and 251 moving: no
+# semantic class, so a class mix, the ground and per-class remission are not available from them.
+MOS_ONLY_IDS = frozenset({0, 1, 9, 251})
+
 
 class Histogram:
     """Counts of values in ``n`` equal bins over [lo, hi); values outside land in the end bins."""
@@ -224,11 +228,16 @@ class RealismAccumulator:
             if key in UNLABELED_IDS or h.total < 0.005 * total:
                 continue
             by_class[name(key)] = {f"p{int(q * 100)}": _r(h.quantile(q), 3) for q in (0.25, 0.5, 0.75)}
-        out["by_class"] = by_class or None
+        out["by_class"] = (by_class or None) if self.semantic_classes else None
         return out
 
+    @property
+    def semantic_classes(self) -> bool:
+        """The labels name semantic classes (not only LiDAR-MOS's 9 static / 251 moving)."""
+        return self.class_counts is not None and not set(np.flatnonzero(self.class_counts)) <= MOS_ONLY_IDS
+
     def _classes(self) -> dict | None:
-        if self.class_counts is None:
+        if not self.semantic_classes:
             return None
         counts = self.class_counts.copy()
         labelled = counts.sum() - counts[list(UNLABELED_IDS)].sum()
@@ -245,7 +254,7 @@ class RealismAccumulator:
                 "unlabelled_share": _r(counts[list(UNLABELED_IDS)].sum() / counts.sum(), 5)}
 
     def _ground(self) -> dict | None:
-        if self.class_counts is None or not self.ground_height.total:
+        if not self.semantic_classes or not self.ground_height.total:
             return None
         return {"p05": _r(self.ground_height.quantile(0.05), 3), "p50": _r(self.ground_height.quantile(0.5), 3),
                 "p95": _r(self.ground_height.quantile(0.95), 3),

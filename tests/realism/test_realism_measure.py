@@ -79,6 +79,17 @@ def test_labels_without_instance_ids_cannot_count_movers():
     assert m["movers_per_scan"] is None and m["scans_with_movers"] is None and m["speed"] is None
 
 
+def test_mos_only_labels_have_no_class_mix():
+    scans = []
+    for k in range(3):
+        sc = scene(k, 8.0 + 0.1 * k)
+        sc.semantic = np.where(sc.semantic > 250, 251, 9).astype(np.uint16)  # LiDAR-MOS's 9 / 251 labels
+        scans.append(sc)
+    s = measure([scans])
+    assert s["classes"] is None and s["ground"] is None and s["remission"]["by_class"] is None
+    assert s["moving"]["share_of_labelled"] == pytest.approx(50 / 450, abs=1e-4)
+
+
 def test_unlabelled_data_has_no_label_statistics():
     s = measure([[scene(k, 8.0, with_labels=False) for k in range(3)]])
     assert s["classes"] is None and s["moving"] is None and s["ground"] is None
