@@ -107,15 +107,25 @@ def _against(ev: Evidence, stem: str, mine: pd.Series, rivals: pd.DataFrame) -> 
     return ("holds" if verdicts and all(v == "holds" for v in verdicts) else "inconclusive"), texts
 
 
+def complete(board: pd.DataFrame) -> bool:
+    """Every cell with a part in the claims (a ``role``) finished under the current code: a table with a
+    partial, not run, stale or failed one of them is read by no claim while another can serve it."""
+    if "role" not in board or "status" not in board:
+        return False
+    roles = board[board["role"].notna()]
+    return not roles.empty and bool((roles["status"] == "ok").all())
+
+
 def _suite_for(ev: Evidence, claim: str) -> tuple[str | None, str | None]:
-    """(the first test suite serving ``claim``, or None with the reason)."""
+    """(the first complete test suite serving ``claim``, else the first test suite serving it; or None with
+    the reason)."""
     names = ev.serving(claim)
     if not names:
         return None, "no suite in this leaderboard declares this claim"
     tested = [n for n in names if (ev.suites[n].get("report") or {}).get("split") == "test"]
     if not tested:
         return None, f"{', '.join(names)} declare it but none is on a test split ([report] split = \"test\")"
-    return tested[0], None
+    return ([n for n in tested if complete(ev.boards[n])] or tested)[0], None
 
 
 def _header(ev: Evidence, stem: str) -> str:
