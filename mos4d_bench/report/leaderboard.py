@@ -166,9 +166,12 @@ def build(suites: list[str] | None = None, out: str | Path = "leaderboard", runs
             written.append(ledger_dir(out, stem))
         entries.append(_entry(suite, board))
     rebuilt = {Path(suite["path"]).stem for suite in loaded.values()}
-    # Default suites not rebuilt now (a suite read only as another's comparison included): their
-    # committed tables and per-scan counts, what the index and the claims stand on.
-    kept = [load_suite(path) for path in defaults if Path(path).stem not in rebuilt]
+    # Default suites not rebuilt now (a suite read only as another's comparison included), and any other
+    # suite with a committed table (one built with --suites, e.g. the large Table I as it accumulates):
+    # their committed tables and per-scan counts, what the index and the claims stand on.
+    others = [str(p) for p in sorted((folder or suites_dir()).glob("*.toml"))
+              if str(p) not in defaults and (out / f"{p.stem}.csv").is_file()]
+    kept = [load_suite(path) for path in [*defaults, *others] if Path(path).stem not in rebuilt]
     for suite in kept:
         stem = Path(suite["path"]).stem
         committed = committed_board(out, stem)
