@@ -78,6 +78,8 @@ def verdict(cell: dict[str, Any], row: dict[str, Any] | None, counts: pd.DataFra
         return Verdict("run", "its models have weights now") if not missing_models(cell) else Verdict("current")
     if str(status).startswith(PARTIAL):
         return Verdict("run", f"{status} finished: the others still to run")
+    if status == "not run":
+        return Verdict("run", "not run yet")
     if status not in ("ok", "stale"):
         return Verdict("failed", f"{status} ({row.get('error')})")
     now = cell["fingerprint"]
