@@ -57,10 +57,13 @@ def write_partial(suite: dict[str, Any], board_status: dict[str, str], runs: str
         if not status.startswith(PARTIAL):
             continue
         for name in cell["dataset"]["sequences"]:
+            if not sequence_finished(cell, name):
+                continue
             seq = sequence_dir(cell, name)
-            if not sequence_finished(cell, name) or read_json(seq / "summary.json").get("restored"):
-                continue  # not run, or taken from this very ledger
-            summary = {k: v for k, v in read_json(seq / "summary.json").items() if k != "cell"}
+            summary = read_json(seq / "summary.json")
+            if summary.get("restored"):  # taken from this very ledger: its file is there already
+                continue
+            summary = {k: v for k, v in summary.items() if k != "cell"}
             _write_gz(_entry_path(folder, cell["id"], name),
                       {"cell": cell["id"], "sequence": name, "fingerprint": cell["fingerprint"],
                        "params": shown_params(cell["params"]), "summary": summary,
