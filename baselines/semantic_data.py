@@ -20,6 +20,7 @@ import torch.nn.functional as F
 from mos4d_bench.baselines.lmnet.data import CachedSequence, reopen_cache
 from mos4d_bench.baselines.lmnet.projection import RangeProjection
 from mos4d_bench.baselines.lmnet.residuals import Normalisation, base_channels
+from mos4d_bench.baselines.semantic_network import arch_entry, parse_widths
 from mos4d_bench.progress import track
 
 # semantic-kitti-api config/semantic-kitti.yaml: learning_map (raw id -> training class; moving-* ids
@@ -163,7 +164,7 @@ def arch_cfg(geometry: dict[str, Any], norm: Normalisation, sensor: str | None, 
              epochs: int) -> dict[str, Any]:
     """The release's ``arch_cfg.yaml`` content for this run (what :func:`read_semantic_release` reads, and more)."""
     return {
-        "arch": {"name": "SalsaNext", "dropout": float(opts["dropout"])},
+        "arch": arch_entry(parse_widths(opts.get("widths")), float(opts["dropout"])),
         "dataset": {"labels": "kitti", "scans": "kitti",
                     "sensor": {"name": sensor or "unknown", "type": "spherical", "fov_up": float(geometry["fov_up"]),
                                "fov_down": float(geometry["fov_down"]),

@@ -13,9 +13,10 @@ It reads the SalsaNext semantic release's model folder, the layout its ``train.p
 A scan is projected to a range image as RangeNet++'s ``laserscan.py`` does (the ``lmnet``
 convention of :mod:`mos4d_bench.baselines.lmnet.projection`, which LiDAR-MOS copied from it),
 the five channels normalised with the release's means and stds and zero outside the mask; the
-network (:class:`~mos4d_bench.baselines.lmnet.salsanext.SalsaNext` with 20 classes and 5 input
-channels) labels pixels, and RangeNet++'s kNN (its hard votes among classes 1.., as
-``postproc/KNN.py``) carries the labels back to every point. The result is raw ids.
+network (the release's SalsaNext with 20 classes and 5 input channels, or the small one that
+``arch: {name: RangeNet, widths}`` names: :mod:`mos4d_bench.baselines.semantic_network`) labels
+pixels, and RangeNet++'s kNN (its hard votes among classes 1.., as ``postproc/KNN.py``) carries
+the labels back to every point. The result is raw ids.
 """
 
 from __future__ import annotations
@@ -32,7 +33,8 @@ from mos4d_bench.baselines.lmnet.postprocess import rangenet_knn_votes
 from mos4d_bench.baselines.lmnet.projection import RangeProjection
 from mos4d_bench.baselines.lmnet.release import _get, _yaml, check_state
 from mos4d_bench.baselines.lmnet.residuals import Normalisation, base_channels, normalise
-from mos4d_bench.baselines.lmnet.salsanext import SalsaNext, strip_data_parallel
+from mos4d_bench.baselines.lmnet.salsanext import strip_data_parallel
+from mos4d_bench.baselines.semantic_network import build, describe, read_arch
 from mos4d_bench.method import SequenceInfo
 from mos4d_bench.provenance import file_sha256
 from mos4d_bench.weights import WeightsError, WeightsNotFoundError, load_checkpoint_file, resolve_settings
@@ -64,6 +66,10 @@ def read_semantic_release(path: str | Path) -> dict[str, Any]:
     inv = {int(k): int(v) for k, v in dict(_get(data, "learning_map_inv", data_path)).items()}
     if sorted(inv) != list(range(len(inv))) or len(inv) < 2:
         raise WeightsError(f"{data_path}: learning_map_inv must number the classes 0..n-1, got {sorted(inv)}")
+    try:
+        _, widths = read_arch(arch.get("arch"), str(arch_path))
+    except ValueError as e:
+        raise WeightsError(str(e)) from None
     knn = (arch.get("post") or {}).get("KNN") or {}
     params = knn.get("params") or {}
     settings = {"H": int(_get(sensor, "img_prop.height", arch_path)),
@@ -78,8 +84,9 @@ def read_semantic_release(path: str | Path) -> dict[str, Any]:
     if not isinstance(state, Mapping):
         raise WeightsError(f"{weights_file}: not a SalsaNext checkpoint (no state_dict)")
     state = strip_data_parallel(dict(state))
-    check_state(SalsaNext(len(inv), 5), state, weights_file)
+    check_state(build(widths, len(inv)), state, weights_file)
     return {"folder": folder, "file": weights_file, "state": state, "settings": settings, "classes": inv,
+            "widths": widths,
             "norm": Normalisation(np.asarray(means, np.float32), np.asarray(stds, np.float32)),
             "sha256": file_sha256(weights_file)}
 
@@ -109,7 +116,7 @@ class SemanticSalsaNext:
         self.strict, self.device = bool(strict), device
         classes = self.loaded["classes"]
         self.class_to_id = np.asarray([classes[c] for c in range(len(classes))], dtype=np.int64)
-        self.model = SalsaNext(len(classes), 5)
+        self.model = build(self.loaded["widths"], len(classes))
         self.model.load_state_dict(self.loaded["state"])
         # channels-last convolutions run ~10 % faster on CPU (oneDNN), as lmnet's; the revalidation of the
         # tables' semantic-movable cells found the same classes on every probed scan.
@@ -120,8 +127,10 @@ class SemanticSalsaNext:
         s = self.settings
         if self.projection is not None:  # the geometry resolved at reset
             s = {**s, **{k: getattr(self.projection, k) for k in GEOMETRY}}
+        # the network only where it is not the release's SalsaNext (whose rows were written without it)
+        network = {} if self.loaded["widths"] is None else {"network": describe(self.loaded["widths"])}
         return {"weights": self.weights, **s, "strict": self.strict, "device": self.device,
-                "weights_format": "salsanext-semantic", "weights_sha256": self.loaded["sha256"]}
+                "weights_format": "salsanext-semantic", **network, "weights_sha256": self.loaded["sha256"]}
 
     def param_sources(self) -> dict[str, str]:
         return dict(self.sources)

@@ -1,7 +1,9 @@
-"""``mos4d-bench train semantic-movable``: train a SalsaNext semantic segmenter, resumably, for ``semantic-movable``.
+"""``mos4d-bench train semantic-movable``: train a semantic range-image segmenter, resumably, for ``semantic-movable``.
 
-The network is the semantic SalsaNext release's (:class:`~mos4d_bench.baselines.lmnet.salsanext.SalsaNext`
-with 20 classes and 5 input channels: range, x, y, z, remission), on range images projected as
+The network (:mod:`mos4d_bench.baselines.semantic_network`, 20 classes, 5 input channels: range,
+x, y, z, remission) is by default the small SalsaNext-style one ``lmnet`` trains, at ``lmnet``'s
+widths (``widths=salsanext``: the semantic SalsaNext release's, ~6x the cost per scan), on range
+images projected as
 RangeNet++'s ``laserscan.py`` does (the ``lmnet`` convention of
 :mod:`mos4d_bench.baselines.lmnet.projection`), the channels normalised with the training set's
 mean and std. The run folder is a model folder :mod:`mos4d_bench.baselines.semantic_salsanext`
@@ -30,7 +32,10 @@ Parameters (``--param key=value``): ``dropout`` (0.2, the release's), ``crop`` (
 ``batch`` (4), ``lr`` (1e-3), ``weight_decay`` (1e-4), ``epsilon_w`` (1e-3), ``stride`` (1: every
 training scan), ``val_stride`` (4), ``threads`` (1), ``save_every`` (50 steps), ``budget_s`` (stop
 this sitting after so many seconds; ``--resume`` continues), ``point_eval`` (true),
-``H``/``W``/``fov_up``/``fov_down`` (default: the data's sensor profile), ``device`` (``cpu``).
+``H``/``W``/``fov_up``/``fov_down`` (default: the data's sensor profile), ``device`` (``cpu``),
+``widths`` (``16-16-32-64-64``, or ``salsanext``), ``plateau`` (none: a fraction f, the run is finished
+once no validation mIoU of the last f of its epochs beat the best before them, after at least
+``min_epochs`` (10)), as ``lmnet``'s trainer.
 """
 
 from __future__ import annotations
@@ -44,7 +49,6 @@ import torch
 from mos4d_bench.baselines.lmnet.data import cache_key, load_batch, normalisation
 from mos4d_bench.baselines.lmnet.projection import RangeProjection
 from mos4d_bench.baselines.lmnet.residuals import Normalisation
-from mos4d_bench.baselines.lmnet.salsanext import SalsaNext
 from mos4d_bench.baselines.semantic_data import (
     CACHE_VERSION,
     CLASS_NAMES,
@@ -63,6 +67,7 @@ from mos4d_bench.baselines.semantic_data import (
     weighted_nll,
     write_yaml,
 )
+from mos4d_bench.baselines.semantic_network import DEFAULT_WIDTHS, build, describe, parse_widths
 from mos4d_bench.method import SequenceInfo
 from mos4d_bench.progress import track
 from mos4d_bench.scoring.confusion import Confusion
@@ -70,11 +75,13 @@ from mos4d_bench.seeding import seed_everything
 from mos4d_bench.training import Checkpointer, CurveLog, History, TrainConfig, hardware, write_model_card
 from mos4d_bench.training.card import data_record
 from mos4d_bench.training.sittings import Progress, Validation, run_epochs
+from mos4d_bench.training.warmstart import has_plateaued
 
 DEFAULTS: dict[str, Any] = {
     "dropout": 0.2, "crop": 512, "batch": 4, "lr": 1e-3, "weight_decay": 1e-4, "epsilon_w": 1e-3, "stride": 1,
     "val_stride": 4, "threads": 1, "save_every": 50, "point_eval": True, "budget_s": None, "H": None, "W": None,
-    "fov_up": None, "fov_down": None, "device": "cpu",
+    "fov_up": None, "fov_down": None, "device": "cpu", "widths": "-".join(map(str, DEFAULT_WIDTHS)), "plateau": None,
+    "min_epochs": 10,
 }
 DEFAULT_EPOCHS = 10
 
@@ -83,7 +90,9 @@ def options(params: dict[str, Any]) -> dict[str, Any]:
     unknown = set(params) - set(DEFAULTS)
     if unknown:
         raise ValueError(f"unknown semantic-movable training parameter(s) {sorted(unknown)}; known: {sorted(DEFAULTS)}")
-    return {**DEFAULTS, **params}
+    opts = {**DEFAULTS, **params}
+    parse_widths(opts["widths"])  # a bad value fails before any work
+    return opts
 
 
 def plain_options(opts: dict[str, Any]) -> dict[str, Any]:
@@ -138,7 +147,7 @@ def point_validation(weights: Path, config: TrainConfig, device: str = "cpu") ->
 
 
 def train(config: TrainConfig) -> dict[str, Any]:
-    """Train the semantic SalsaNext; returns the model card."""
+    """Train the semantic segmenter; returns the model card."""
     opts = options(config.params)
     epochs = config.epochs or DEFAULT_EPOCHS
     device = str(opts["device"])
@@ -169,9 +178,10 @@ def train(config: TrainConfig) -> dict[str, Any]:
     write_yaml(out / "arch_cfg.yaml", arch_cfg(geometry, norm, sensor, opts, epochs))
     write_yaml(out / "data_cfg.yaml", data_cfg(config))
 
+    widths = parse_widths(opts["widths"])
     net_config = {**geometry, "nclasses": N_CLASSES, "in_channels": 5, "dropout": float(opts["dropout"]),
-                  "convention": "lmnet"}
-    model = SalsaNext(N_CLASSES, 5, float(opts["dropout"])).to(device)
+                  "convention": "lmnet", "network": describe(widths)}
+    model = build(widths, N_CLASSES, 5, float(opts["dropout"])).to(device)
     optimizer = torch.optim.Adam(model.parameters(), lr=float(opts["lr"]), weight_decay=float(opts["weight_decay"]))
     ckpt = Checkpointer(out)
     state = ckpt.load_last(model, optimizer) if config.resume else None
@@ -211,14 +221,18 @@ def train(config: TrainConfig) -> dict[str, Any]:
                         "meta": {"epoch": epoch, "val_miou_pixels": val["miou"], "command": config.command()},
                         "history": history.records()})
 
+    def flat() -> bool:
+        return has_plateaued([r["val_miou"] for r in curves.rows], opts["plateau"], int(opts["min_epochs"]))
+
+    curves = CurveLog(out, resume=state is not None)
     progress, train_time = run_epochs(
-        name="semantic SalsaNext", score_name="val mIoU (pixels)", epochs=epochs, n_items=len(items), batch=batch,
-        seed=config.seed, budget_s=opts["budget_s"], save_every=int(opts["save_every"]), model=model,
-        optimizer=optimizer, ckpt=ckpt, history=history, curves=CurveLog(out, resume=state is not None),
+        name=f"semantic {describe(widths)}", score_name="val mIoU (pixels)", epochs=epochs, n_items=len(items),
+        batch=batch, seed=config.seed, budget_s=opts["budget_s"], save_every=int(opts["save_every"]), model=model,
+        optimizer=optimizer, ckpt=ckpt, history=history, curves=curves,
         progress=progress, best_key="best_miou", step=step, validate=validate, save_best=save_best,
-        last_state=lambda: {"best_val": best_val, "geometry": geometry})
+        last_state=lambda: {"best_val": best_val, "geometry": geometry}, flat=flat)
     epoch, global_step, best_miou, best_epoch = progress.epoch, progress.global_step, progress.best, progress.best_epoch
-    if epoch < epochs:
+    if epoch < epochs and not progress.flat:
         return {"finished": False, "epoch": epoch, "global_step": global_step, "val_miou_pixels": best_miou,
                 "training_time_s": round(train_time, 1)}
     points = point_validation(ckpt.best, config, device) if opts["point_eval"] else None
@@ -235,9 +249,10 @@ def train(config: TrainConfig) -> dict[str, Any]:
         "val_iou_points_per_class": points["iou"] if points else None,
         "val_moving_iou_points": points["moving_iou"] if points else None,
         "val_moving_counts": points["moving_counts"] if points else None,
-        "best_epoch": best_epoch, "epochs": epochs, "steps": global_step, "training_time_s": round(train_time, 1),
+        "best_epoch": best_epoch, "epochs": epochs, "epochs_run": epoch,
+        "plateaued": bool(progress.flat), "steps": global_step, "training_time_s": round(train_time, 1),
         "hardware": hardware(),
-        "network": {"name": "SalsaNext", "classes": N_CLASSES, "input_channels": 5,
+        "network": {"name": describe(widths), "classes": N_CLASSES, "input_channels": 5,
                     "parameters": int(sum(p.numel() for p in model.parameters())), "dropout": float(opts["dropout"])},
         "input": {**geometry, "train_crop_columns": int(opts["crop"]), "convention": "lmnet",
                   "channels": "range, x, y, z, remission"},
@@ -255,5 +270,5 @@ def train(config: TrainConfig) -> dict[str, Any]:
                            "training_time_s": round(train_time, 1)})
     bundle["history"] = history.records()
     ckpt.save_best(bundle)
-    write_model_card(out / "best", card, "semantic SalsaNext weights (semantic-movable)")
+    write_model_card(out / "best", card, f"semantic {describe(widths)} weights (semantic-movable)")
     return card

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import torch
+import yaml
 
 from mos4d_bench.baselines.lmnet.salsanext import SalsaNext
 from mos4d_bench.checks import check_method
@@ -107,3 +108,9 @@ def test_bad_release_folders_name_the_file(toy):
         make_method(f"semantic-movable:weights={folder}")
     with pytest.raises(WeightsError, match="H=64 contradicts"):
         make_method(f"semantic-movable:weights={write_release(tmp / 'geo')},H=64")
+    odd = write_release(tmp / "odd")
+    arch = yaml.safe_load((odd / "arch_cfg.yaml").read_text())
+    arch["arch"] = {"name": "DarkNet53"}
+    (odd / "arch_cfg.yaml").write_text(yaml.safe_dump(arch))
+    with pytest.raises(WeightsError, match=r"arch_cfg.yaml: arch.name 'DarkNet53' is neither SalsaNext nor RangeNet"):
+        make_method(f"semantic-movable:weights={odd}")

@@ -143,6 +143,52 @@ def test_unknown_parameters_are_one_line_and_the_trainer_is_registered(data, tmp
     assert trainers()["semantic-movable"] == "mos4d_bench.baselines.semantic_train:train"
 
 
+def test_the_default_network_is_lmnets_and_widths_salsanext_trains_the_release_network(data, trained, tmp_path):
+    out, card = trained
+    lmnet_widths = semantic_train.DEFAULTS["widths"]
+    assert card["network"]["name"] == f"RangeNet {lmnet_widths}"
+    from mos4d_bench.baselines.lmnet.train import DEFAULTS as LMNET_DEFAULTS
+
+    assert lmnet_widths == LMNET_DEFAULTS["widths"]  # the same backbone as the lmnet baseline's
+    method = make_method(f"semantic-movable:weights={out / 'best.pt'}")
+    assert method.params()["network"] == f"RangeNet {lmnet_widths}"
+    assert set(method.model.model.state_dict()) == set(torch.load(out / "best.pt", weights_only=True)["state_dict"])
+
+    big = tmp_path / "salsanext"
+    result = cli_train(data, big, "--epochs", "1", "--param", "widths=salsanext", "--param", "point_eval=false")
+    assert result.exit_code == 0, result.output
+    state = torch.load(big / "best.pt", weights_only=True)["state_dict"]
+    assert state["logits.weight"].shape == (st.N_CLASSES, 32, 1, 1)
+    assert json.loads((big / "best.json").read_text())["network"]["name"] == "SalsaNext"
+    assert "network" not in make_method(f"semantic-movable:weights={big / 'best.pt'}").params()  # as before
+
+    bad = cli_train(data, tmp_path / "bad", "--param", "widths=16-17")
+    assert bad.exit_code == 2 and "widths: '16-17'" in bad.output and bad.output.strip().count("\n") == 0
+
+
+def test_a_plateau_ends_the_run_once_the_validation_curve_is_flat(data, tmp_path):
+    from mos4d_bench.training.warmstart import has_plateaued
+
+    out = tmp_path / "run"
+    result = cli_train(data, out, "--epochs", "40", "--param", "plateau=0.5", "--param", "min_epochs=2",
+                       "--param", "point_eval=false")
+    assert result.exit_code == 0, result.output
+    card = json.loads((out / "best.json").read_text())
+    scores = [float(r["val_miou"]) for r in csv_rows(out / "curves.csv")]
+    assert len(scores) == card["epochs_run"]
+    # it stopped at the first epoch the rule calls flat, or ran all 40
+    flat_at = next((n for n in range(1, len(scores) + 1) if has_plateaued(scores[:n], 0.5, 2)), None)
+    assert card["plateaued"] == (flat_at is not None) and card["finished"]
+    assert card["epochs_run"] == (flat_at if flat_at is not None else 40)
+
+
+def csv_rows(path):
+    import csv
+
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
 def test_learning_map_is_semantic_kittis():
     assert set(st.LEARNING_MAP) == set(LABEL_NAMES)  # every raw id SemanticKITTI defines, no other
     table = st.learning_table()
@@ -187,7 +233,7 @@ def test_ship_makes_a_release_folder_that_loads_back_within_float16(trained, tmp
                  "curves.csv"):
         assert (dest / name).is_file(), name
     shipped = torch.load(dest / "SalsaNext_valid_best", weights_only=True)
-    assert shipped["state_dict"]["logits.weight"].dtype == torch.float16
+    assert shipped["state_dict"]["head.weight"].dtype == torch.float16  # the default: lmnet's small network
     assert record["sha256"] == file_sha256(dest / "SalsaNext_valid_best") and record["dtype"] == "float16"
     shipped_card = json.loads((dest / "model_card.json").read_text())
     assert shipped_card["shipped"] == record and shipped_card["steps"] == card["steps"]
