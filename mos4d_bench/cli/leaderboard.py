@@ -46,10 +46,12 @@ def leaderboard_command(
     address: str | None = typer.Option(None, "--address", help="Ray cluster address."),
     train_missing: bool = typer.Option(False, "--train-missing",
                                        help="Train the models the suites need that have no weights."),
-    readme: Path | None = typer.Option(None, "--readme",
-                                       help="Also refresh this Markdown file's tables copied from OUT "
-                                            "(each introduced by 'copied from [..](OUT/NAME.md)').",
-                                       file_okay=True, dir_okay=False),
+    readme: list[Path] | None = typer.Option(None, "--readme",
+                                             help="Also refresh this Markdown file's tables copied from OUT "
+                                                  "(each introduced by 'copied from [..](OUT/NAME.md)'); repeat "
+                                                  "it for several files (--readme README.md --readme "
+                                                  "docs/leaderboard.md).",
+                                             file_okay=True, dir_okay=False),
 ) -> None:
     """Regenerate the leaderboard: each suite's CSV and Markdown (with provenance), plots, claims and an index."""
     from mos4d_bench.report.check import check as check_tables

@@ -29,7 +29,7 @@ Claims find their cells by the ``role`` of each ``[[methods]]`` entry (e.g. ``ro
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -106,7 +106,7 @@ def write_index(entries: list[dict[str, Any]], out: Path) -> Path:
 
 def build(suites: list[str] | None = None, out: str | Path = "leaderboard", runs: str | Path = "runs/leaderboard",
           run: bool = True, data: str | Path | None = None, on_suite: Callable[[str], None] | None = None,
-          suites_folder: str | Path | None = None, readme: str | Path | None = None,
+          suites_folder: str | Path | None = None, readme: str | Path | Sequence[str | Path] | None = None,
           on_note: Callable[[str], None] | None = None, only_stale: bool = False,
           **run_options: Any) -> list[Path]:
     """Run or gather every chosen suite, write its report, the claims and the index; returns the files written.
@@ -116,7 +116,8 @@ def build(suites: list[str] | None = None, out: str | Path = "leaderboard", runs
     suites keep their committed tables in ``OUT``: the index lists them from their ``NAME.csv``, and
     ``claims.md`` is judged again from their committed per-scan counts (``NAME.scans.csv.gz``, written
     by every build beside each table); a claim suite without them leaves ``claims.md`` as it was.
-    ``readme``: a Markdown file whose tables copied from ``OUT`` are refreshed (:mod:`.readme`).
+    ``readme``: a Markdown file (or several: the README and pages in ``docs/``) whose tables copied
+    from ``OUT`` are refreshed (:mod:`.readme`).
     ``only_stale``: a cell with no folder in ``RUNS`` whose committed row is current is taken from
     ``OUT`` instead of run (:mod:`mos4d_bench.suites.restore`), so only what ``--check`` names runs;
     so are the finished sequences of unfinished cells (``OUT/NAME.partial/``, :mod:`mos4d_bench.suites.partial`),
@@ -194,10 +195,9 @@ def build(suites: list[str] | None = None, out: str | Path = "leaderboard", runs
                                 keep=set(unjudged)))
     written.append(write_index(entries, out))
     if readme is not None:
-        from mos4d_bench.report.readme import sync_copies
+        from mos4d_bench.report.readme import sync_pages
 
-        if sync_copies(readme, out):
-            written.append(Path(readme))
+        written += sync_pages(readme, out)
     return written
 
 

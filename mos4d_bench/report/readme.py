@@ -4,7 +4,9 @@ A copy is a table whose paragraph before it names its source: ``copied from
 [leaderboard/X.md](leaderboard/X.md)`` or ``(from [X](leaderboard/X.md))``. Refreshing
 replaces the copy's rows (and header) with the source's table of the same header (or the
 source's only table), its relative links rewritten for the copy's folder; the text around it is
-kept. ``tests/test_readme.py`` checks the same pairing, so a refreshed README passes it.
+kept. ``tests/test_readme.py`` checks the same pairing, so a refreshed README passes it. Copies
+may live in several files (the README and pages in ``docs/``): :func:`sync_pages` refreshes them
+all, each copy's links rewritten for its own file's folder (``../leaderboard/X.md`` from ``docs/``).
 
 >>> row = "| x | [t](t.md) | [w](http://a/b.md) |"
 >>> _relink(row, Path("leaderboard"), Path("."))
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import os
 import re
+from collections.abc import Iterable
 from pathlib import Path
 
 LINK = re.compile(r"\[([^\]]*)\]\(([^)\s]+)\)")
@@ -62,9 +65,8 @@ def _relink(line: str, source_dir: Path, copy_dir: Path) -> str:
     return LINK.sub(move, line)
 
 
-def sync_copies(readme: str | Path, out: str | Path) -> list[str]:
-    """Refresh ``readme``'s tables copied from files in ``out``; returns the sources of the copies that changed."""
-    readme, out = Path(readme), Path(out).resolve()
+def _refreshed(readme: Path, out: Path) -> tuple[list[str], list[str]]:
+    """``readme``'s lines with its copies of tables in ``out`` refreshed, and the sources of those that changed."""
     try:
         lines = readme.read_text().splitlines()
     except OSError as exc:
@@ -92,6 +94,42 @@ def sync_copies(readme: str | Path, out: str | Path) -> list[str]:
         if fresh != lines[start:end]:
             lines[start:end] = fresh
             changed.append(found.group(1))
+    return lines, changed[::-1]
+
+
+def sync_copies(readme: str | Path, out: str | Path) -> list[str]:
+    """Refresh ``readme``'s tables copied from files in ``out``; returns the sources of the copies that changed."""
+    readme = Path(readme)
+    lines, changed = _refreshed(readme, Path(out).resolve())
     if changed:
         readme.write_text("\n".join(lines) + "\n")
-    return changed[::-1]
+    return changed
+
+
+def pages(readme: str | Path | Iterable[str | Path] | None) -> list[Path]:
+    """The files ``--readme`` names: none, one, or several (each once, in the order given).
+
+    >>> pages(None), pages("README.md"), pages(["README.md", "docs/a.md", "README.md"])
+    ([], [PosixPath('README.md')], [PosixPath('README.md'), PosixPath('docs/a.md')])
+    """
+    if readme is None:
+        return []
+    given = [Path(readme)] if isinstance(readme, (str, os.PathLike)) else [Path(p) for p in readme]
+    unique: dict[Path, Path] = {}
+    for page in given:
+        unique.setdefault(page.resolve(), page)
+    return list(unique.values())
+
+
+def sync_pages(readme: str | Path | Iterable[str | Path] | None, out: str | Path) -> list[Path]:
+    """Refresh the copies in every file of ``readme`` (see :func:`pages`); returns the files rewritten.
+
+    Every file is read and checked before any is written, so a copy with a missing source in one
+    file leaves all of them as they were.
+    """
+    out = Path(out).resolve()
+    refreshed = [(page, *_refreshed(page, out)) for page in pages(readme)]
+    for page, lines, changed in refreshed:
+        if changed:
+            page.write_text("\n".join(lines) + "\n")
+    return [page for page, _, changed in refreshed if changed]

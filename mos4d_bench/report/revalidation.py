@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -60,7 +60,8 @@ def _restore_suite(suite: dict[str, Any], runs: Path, committed: Committed, data
 
 def revalidate(suites: list[str] | None = None, out: str | Path = "leaderboard", work: str | Path = "runs/revalidate",
                data: str | Path | None = None, suites_folder: str | Path | None = None,
-               readme: str | Path | None = None, echo: Callable[[str], None] = print) -> Revalidation:
+               readme: str | Path | Sequence[str | Path] | None = None,
+               echo: Callable[[str], None] = print) -> Revalidation:
     """Probe the cells of the chosen suites (default: the default leaderboard's) whose code alone moved;
     write the tables of the suites where something was probed. Probes are kept in ``work`` (resumable)."""
     out, work = Path(out), Path(work)

@@ -183,12 +183,20 @@ def test_a_partial_build_keeps_the_other_tables_in_the_index_and_the_claims_it_c
     readme = tmp_path / "README.md"
     readme.write_text("# Project\n\nEvery suite (from [lb](lb-oracle-test/README.md)):\n\n"
                       "| suite | stale |\n|---|---|\n| x | y |\n\nAfter the table.\n")
+    page = tmp_path / "docs" / "leaderboard.md"  # a second file with a copy, one folder down
+    page.parent.mkdir()
+    page.write_text("# Docs\n\nEvery suite (from [lb](../lb-oracle-test/README.md)):\n\n"
+                    "| suite | stale |\n|---|---|\n| x | y |\n")
     # Only the new suite runs, in a fresh runs folder: the claim suite's runs are not there, its
     # committed per-scan counts are: the claims are judged again from them, to the same text.
     (out / "claims.md").write_text("outdated")
     res = CliRunner().invoke(app, ["leaderboard", "--suites-dir", str(folder), "--suites", "extra-v1", "--out",
-                                   str(out), "--runs", str(tmp_path / "fresh-runs"), "--readme", str(readme)])
+                                   str(out), "--runs", str(tmp_path / "fresh-runs"), "--readme", str(page),
+                                   "--readme", str(readme)])
     assert res.exit_code == 0, res.output
+    assert str(page) in res.output.splitlines() and str(readme) in res.output.splitlines()  # both rewritten
+    assert "[extra-v1.md](../lb-oracle-test/extra-v1.md)" in page.read_text()  # links from the page's folder
+    readme.write_text(readme.read_text().replace("| extra |", "| stale |"))  # the one-file form refreshes it alone
     assert (out / "claims.md").read_text() == claims and "**holds**" in claims
     # Without them, that claim keeps its committed line (not judged on a part of its evidence); the others are judged.
     (out / "claim-v1.scans.csv.gz").unlink()
@@ -205,6 +213,7 @@ def test_a_partial_build_keeps_the_other_tables_in_the_index_and_the_claims_it_c
     copied = readme.read_text()
     assert copied.startswith("# Project\n\nEvery suite") and copied.endswith("\n\nAfter the table.\n")
     assert "[extra-v1.md](lb-oracle-test/extra-v1.md)" in copied and "| x | y |" not in copied
+    assert "| extra |" in copied and "| stale |" not in copied  # refreshed again by --readme README.md alone
     # Without a kept claim suite, claims are judged again (here: nothing serves them, so 'not run').
     lone = CliRunner().invoke(app, ["leaderboard", "--suites-dir", str(folder), "--suites", "extra-v1", "--out",
                                     str(tmp_path / "lb-new"), "--runs", str(tmp_path / "fresh-runs")])
