@@ -13,6 +13,7 @@ from typing import Any, NoReturn
 import typer
 from rich.console import Console
 from rich.markup import escape
+from rich.table import Table
 
 # Bad input (a missing file, a malformed value, an unknown name, a missing optional package):
 # one line and exit 2. Anything else is a bug and keeps its traceback.
@@ -57,6 +58,18 @@ def table_console() -> Console:
     if console.is_terminal or "COLUMNS" in os.environ:
         return console
     return Console(width=200)
+
+
+def print_whole(table: Table) -> None:
+    """Print a table on a terminal at its width; piped or redirected, as wide as its longest row.
+
+    A name cut to ``mos4d_bench.baselines.triv…`` is of no use in a pipe (``mos4d-bench list | grep``),
+    and no fixed width is wide enough for every entry; ``COLUMNS`` still wins where it is set.
+    """
+    console = table_console()
+    if not console.is_terminal and "COLUMNS" not in os.environ:
+        console = Console(width=max(80, Console(width=10_000).measure(table).maximum))
+    console.print(table)
 
 
 def sequence_ids(text: str) -> list[str]:

@@ -10,7 +10,15 @@ from rich.console import Console
 from rich.table import Table
 
 from mos4d_bench.cli.app import app
-from mos4d_bench.cli.common import DATA_HELP, FORMAT_HELP, POSES_HELP, open_data, reader_options, user_errors
+from mos4d_bench.cli.common import (
+    DATA_HELP,
+    FORMAT_HELP,
+    POSES_HELP,
+    open_data,
+    print_whole,
+    reader_options,
+    user_errors,
+)
 from mos4d_bench.datasets import available_datasets
 from mos4d_bench.method import available_methods
 from mos4d_bench.suites.files import suites_dir
@@ -56,7 +64,7 @@ def list_registered() -> None:
             table.add_column("settings from weights (mos4d-bench describe NAME)")
         for name, target in entries.items():
             table.add_row(name, target, *([from_weights(name)] if methods else []))
-        console.print(table)
+        print_whole(table)  # in a pipe every name and entry whole, never cut to 80 columns
 
 
 def _cached(name: str) -> bool:

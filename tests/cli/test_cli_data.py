@@ -17,6 +17,22 @@ def test_list_shows_datasets():
         assert name in result.output
 
 
+def test_list_keeps_long_names_whole_in_a_pipe(monkeypatch):
+    """Piped (``mos4d-bench list | grep``), no entry is cut to 80 columns: the table is as wide as its rows."""
+    import mos4d_bench.cli.data as data
+
+    long_name = "a-format-whose-name-is-long-" * 4
+    long_entry = "some_outside_package.readers.with_a_deep_module_path:" + "VeryLongSequenceReaderClass" * 3
+    monkeypatch.setattr(data, "available_datasets", lambda: {long_name: long_entry})
+    monkeypatch.setattr(data, "available_methods", lambda: {"static": "mos4d_bench.baselines.trivial:StaticMethod"})
+    monkeypatch.delenv("COLUMNS", raising=False)
+    result = runner.invoke(app, ["list"])  # CliRunner's stdout is no terminal, as a pipe's
+    assert result.exit_code == 0, result.output
+    assert long_name in result.output and long_entry in result.output, result.output
+    for suite in data.suites_dir().glob("*.toml"):
+        assert str(suite) in result.output
+
+
 def test_info_json(tmp_path):
     root = write_toy_sequence(tmp_path, "08", n_scans=4, n_points=1000)
     result = runner.invoke(app, ["info", str(root), "--sequence", "08", "--json"])
