@@ -1,9 +1,17 @@
-"""CI proves the README: .ci/run must run the README's install and test commands exactly."""
+"""CI proves the README: .ci/run must run the README's install and test commands exactly.
+
+The README and the pages under ``docs/`` it leads to are checked alike: every table copied from
+``leaderboard/`` equals its source, and every relative link (images included) resolves.
+"""
 
 import re
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parents[1]
+# The README, every page under docs/ and CONTRIBUTING.md: wherever a copy of a leaderboard table or a link lives.
+PAGES = [REPO / "README.md", *sorted((REPO / "docs").rglob("*.md")), REPO / "CONTRIBUTING.md"]
 
 
 def _block_after(heading: str, text: str) -> str:
@@ -22,8 +30,9 @@ def test_ci_runs_the_readme_commands():
 # ---------------------------------------------------------------- tables copied from leaderboard/
 
 LINK = re.compile(r"\[([^\]]*)\]\(([^)\s]+)\)")
-# "copied from [leaderboard/X.md](leaderboard/X.md)" or "(from [X](leaderboard/X.md))" in the paragraph before a table.
-SOURCE = re.compile(r"\bfrom\s+\[[^\]]*\]\((leaderboard/[^)\s#]+\.md)\)")
+# "copied from [leaderboard/X.md](leaderboard/X.md)" or "(from [X](leaderboard/X.md))" in the paragraph before a
+# table; from a page in docs/ the link climbs first: "(../leaderboard/X.md)".
+SOURCE = re.compile(r"\bfrom\s+\[[^\]]*\]\(((?:\.\./)*leaderboard/[^)\s#]+\.md)\)")
 
 
 def split_row(line: str) -> list[str]:
@@ -95,23 +104,24 @@ def test_markdown_tables_parse_escaped_pipes_and_resolve_links(tmp_path):
     assert table["header"] == ["a", "b"] and table["line"] == 3
     assert table["rows"] == [["x \\| y", f"[t]({tmp_path / 't.md'}#top)"]]
     assert SOURCE.search("copied from [x](leaderboard/x.md), where") and not SOURCE.search("see [x](leaderboard/x.md)")
+    assert SOURCE.search("copied from [x](../leaderboard/x.md), where").group(1) == "../leaderboard/x.md"
 
 
-def test_readme_tables_copied_from_leaderboard_equal_their_source():
-    readme = REPO / "README.md"
+def check_copies(page: Path) -> list[str]:
+    """Assert every table of ``page`` copied from ``leaderboard/`` equals its source; returns the sources copied."""
     leaderboard = REPO / "leaderboard"
     sources = {p: markdown_tables(p) for p in sorted(leaderboard.glob("*.md"))}
-    copies = 0
-    for table in markdown_tables(readme):
+    copied = []
+    for table in markdown_tables(page):
         found = SOURCE.search(table["before"])
-        where = f"README.md line {table['line']}"
+        where = f"{page.relative_to(REPO)} line {table['line']}"
         if found is None:
             # A table with a leaderboard table's header must say where it is copied from.
             same = [p.name for p, ts in sources.items() if any(t["header"] == table["header"] for t in ts)]
             assert not same, (f"{where} has the header of a table in {same} but names no source "
                               "('copied from [..](leaderboard/..)')")
             continue
-        path = (REPO / found.group(1)).resolve()
+        path = (page.parent / found.group(1)).resolve()
         assert path in sources, f"{where} is copied from {found.group(1)}, which does not exist"
         candidates = [t for t in sources[path] if t["header"] == table["header"]]
         assert candidates, f"{where}: no table in {found.group(1)} has the header {table['header']}"
@@ -124,5 +134,54 @@ def test_readme_tables_copied_from_leaderboard_equal_their_source():
                     assert g == e, (f"{where}, row {r + 1}, column {table['header'][c]!r}: {g!r} but "
                                     f"{found.group(1)} says {e!r}")
                 assert len(got) == len(exp), f"{where}, row {r + 1}: {len(got)} cells, {found.group(1)} has {len(exp)}"
-        copies += 1
-    assert copies, "README.md copies no leaderboard table (expected Table I, the suite index and the claims)"
+        copied.append(path.name)
+    return copied
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(REPO)))
+def test_tables_copied_from_leaderboard_equal_their_source(page):
+    check_copies(page)
+
+
+def test_readme_copies_table_one_and_the_claims():
+    copied = check_copies(REPO / "README.md")
+    assert {"synthetic-benchmark-v2.md", "claims.md"} <= set(copied), \
+        f"README.md copies {copied}; expected Table I (synthetic-benchmark-v2.md) and the claims (claims.md)"
+
+
+def test_copies_in_docs_use_links_that_climb_out_of_docs(tmp_path):
+    """A copy in docs/ names its source as ../leaderboard/X.md and its links resolve from there, as the tool writes."""
+    (tmp_path / "leaderboard").mkdir()
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "leaderboard" / "s.md").write_text("| suite | table |\n|---|---|\n| a | [a.md](a.md) |\n")
+    page = tmp_path / "docs" / "p.md"
+    page.write_text("Copied from [s](../leaderboard/s.md):\n\n| suite | table |\n|---|---|\n"
+                    "| a | [a.md](../leaderboard/a.md) |\n")
+    (table,) = markdown_tables(page)
+    (source,) = markdown_tables(tmp_path / "leaderboard" / "s.md")
+    assert table["rows"] == source["rows"] and SOURCE.search(table["before"]).group(1) == "../leaderboard/s.md"
+
+
+# ---------------------------------------------------------------- links between the README and docs/
+
+CODE = re.compile(r"```.*?```|`[^`\n]*`", re.S)
+HEADING = re.compile(r"^#{1,6}\s+(.*?)\s*#*\s*$", re.M)
+
+
+def anchors(page: Path) -> set[str]:
+    """GitHub's heading anchors: lower case, punctuation dropped, spaces to hyphens."""
+    text = CODE.sub("", page.read_text())
+    return {re.sub(r"[^\w\- ]", "", h.lower()).replace(" ", "-") for h in HEADING.findall(text)}
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(REPO)))
+def test_relative_links_resolve(page):
+    """Every relative link and image of the README and docs/ names a file (and heading) that exists."""
+    for m in LINK.finditer(CODE.sub("", page.read_text())):
+        target, _, anchor = m.group(2).partition("#")
+        if re.match(r"^[a-z]+:", target):
+            continue
+        path = (page.parent / target).resolve() if target else page
+        assert path.exists(), f"{page.relative_to(REPO)}: [{m.group(1)}]({m.group(2)}) names no file"
+        if anchor and path.suffix == ".md":
+            assert anchor in anchors(path), f"{page.relative_to(REPO)}: [{m.group(1)}]({m.group(2)}): no such heading"

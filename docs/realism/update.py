@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Write docs/realism/README.md, its plots and README.md's realism table from measured summaries.
+"""Write docs/realism/README.md, its plots and docs/realism.md's realism table from measured summaries.
 
 Each world is measured once by the realism command into its own folder (the commands are in
 :data:`WORLDS` and in the page this writes); this script only puts the saved summaries side
@@ -19,7 +19,7 @@ from mos4d_bench.realism.plots import write_all
 from mos4d_bench.realism.table import markdown, table
 
 HERE = Path(__file__).resolve().parent
-README = HERE.parents[1] / "README.md"
+SUMMARY = HERE.parent / "realism.md"  # the synthetic world's page, with the short table
 SEQUENCES = "00,01,02,03,08,11,12"
 # (folder, column title, the command that measured it)
 WORLDS = [
@@ -33,8 +33,8 @@ WORLDS = [
      f"mos4d-bench simulate KL --traffic kitti-like --sequences {SEQUENCES} --scans 100 --seed 0 --azimuth 0 && "
      f"mos4d-bench realism KL -s {SEQUENCES} --title 'synthetic w4 kitti-like' --out docs/realism/w4-kitti-like"),
 ]
-# README.md keeps the calibrated figures and the traffic; the full table is on the docs page.
-README_ROWS = ("moving points per scan", "movers per scan", "mover speed median (m/s)", "ego speed mean (m/s)",
+# docs/realism.md keeps the calibrated figures and the traffic; the full table is on docs/realism/README.md.
+SUMMARY_ROWS = ("moving points per scan", "movers per scan", "mover speed median (m/s)", "ego speed mean (m/s)",
                "ground roughness: height spread in 1 m cells, median")
 
 
@@ -48,7 +48,7 @@ def columns() -> list[Column]:
 
 def short_table(cols: list[Column]) -> str:
     header, rows = table(cols)
-    keep = [r for r in rows if r[-1] or r[0] in README_ROWS]
+    keep = [r for r in rows if r[-1] or r[0] in SUMMARY_ROWS]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in keep]) + "\n"
 
@@ -64,13 +64,13 @@ def main() -> None:
             "published number; targets marked *kitti-like traffic* apply to that preset only). Measured by:\n\n"
             f"{commands}\n\n" + "".join(f"![{p.stem}]({p.name})\n" for p in plots) + "\n" + markdown(cols))
     (HERE / "README.md").write_text(page)
-    text = README.read_text()
+    text = SUMMARY.read_text()
     block = "<!-- realism:begin (written by docs/realism/update.py) -->\n" + short_table(cols) + "<!-- realism:end -->"
     new, n = re.subn(r"<!-- realism:begin.*?<!-- realism:end -->", lambda _: block, text, flags=re.S)
     if n != 1:
-        raise SystemExit(f"{README}: expected one realism:begin/end block, found {n}")
-    README.write_text(new)
-    print(f"wrote {HERE / 'README.md'}, {', '.join(p.name for p in plots)} and the table in {README}")
+        raise SystemExit(f"{SUMMARY}: expected one realism:begin/end block, found {n}")
+    SUMMARY.write_text(new)
+    print(f"wrote {HERE / 'README.md'}, {', '.join(p.name for p in plots)} and the table in {SUMMARY}")
 
 
 if __name__ == "__main__":
