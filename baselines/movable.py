@@ -12,16 +12,11 @@ from typing import Any
 
 import numpy as np
 
+from mos4d_bench.labels import MOVABLE_CLASSES, MOVING_IDS
 from mos4d_bench.method import Method, SequenceInfo
 from mos4d_bench.types import StepOutput
 
-# SemanticKITTI raw ids of movable classes.
-MOVABLE_CLASSES: dict[str, int] = {
-    "car": 10, "bicycle": 11, "bus": 13, "motorcycle": 15, "truck": 18, "other-vehicle": 20,
-    "person": 30, "bicyclist": 31, "motorcyclist": 32,
-}
-# Their moving counterparts (moving-car 252 ... moving-other-vehicle 259) and moving-other 251.
-MOVING_IDS = tuple(range(251, 260))
+__all__ = ["MOVABLE_CLASSES", "MOVING_IDS", "MovableMethod"]  # the ids are mos4d_bench.labels'
 
 
 class MovableMethod(Method):

@@ -21,22 +21,10 @@ from mos4d_bench.baselines.lmnet.data import CachedSequence, reopen_cache
 from mos4d_bench.baselines.lmnet.projection import RangeProjection
 from mos4d_bench.baselines.lmnet.residuals import Normalisation, base_channels
 from mos4d_bench.baselines.semantic_network import arch_entry, parse_widths
+from mos4d_bench.labels import CLASS_NAMES, LEARNING_MAP, LEARNING_MAP_INV
 from mos4d_bench.progress import track
 
-# semantic-kitti-api config/semantic-kitti.yaml: learning_map (raw id -> training class; moving-* ids
-# fold into their static class), learning_map_inv (class -> raw id) and the classes' names.
-LEARNING_MAP: dict[int, int] = {
-    0: 0, 1: 0, 10: 1, 11: 2, 13: 5, 15: 3, 16: 5, 18: 4, 20: 5, 30: 6, 31: 7, 32: 8, 40: 9, 44: 10, 48: 11,
-    49: 12, 50: 13, 51: 14, 52: 0, 60: 9, 70: 15, 71: 16, 72: 17, 80: 18, 81: 19, 99: 0, 252: 1, 253: 7,
-    254: 6, 255: 8, 256: 5, 257: 5, 258: 4, 259: 5,
-}
-LEARNING_MAP_INV: dict[int, int] = {
-    0: 0, 1: 10, 2: 11, 3: 15, 4: 18, 5: 20, 6: 30, 7: 31, 8: 32, 9: 40, 10: 44, 11: 48, 12: 49, 13: 50, 14: 51,
-    15: 70, 16: 71, 17: 72, 18: 80, 19: 81,
-}
-CLASS_NAMES = ("unlabeled", "car", "bicycle", "motorcycle", "truck", "other-vehicle", "person", "bicyclist",
-               "motorcyclist", "road", "parking", "sidewalk", "other-ground", "building", "fence", "vegetation",
-               "trunk", "terrain", "pole", "traffic-sign")
+# semantic-kitti.yaml's learning_map / learning_map_inv and the 20 classes: mos4d_bench.labels'
 N_CLASSES = len(CLASS_NAMES)
 EVAL_CLASSES = tuple(range(1, N_CLASSES))  # class 0 is ignored (learning_ignore)
 CACHE_VERSION = "semantic-1"  # bump when the cached images or labels change

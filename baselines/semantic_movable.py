@@ -24,10 +24,9 @@ from typing import Any
 
 import numpy as np
 
-from mos4d_bench.baselines.movable import MOVABLE_CLASSES, MOVING_IDS
 from mos4d_bench.baselines.predictions import PredictionFolder
+from mos4d_bench.labels import LABEL_NAMES, MOVABLE_CLASSES, MOVING_IDS
 from mos4d_bench.method import Method, SequenceInfo
-from mos4d_bench.realism.classes import LABEL_NAMES
 from mos4d_bench.types import StepOutput
 from mos4d_bench.weights import shipped_names, shipped_weights
 

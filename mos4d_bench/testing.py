@@ -12,8 +12,9 @@ from pathlib import Path
 import numpy as np
 
 from mos4d_bench.datasets.writer import SequenceWriter
+from mos4d_bench.labels import ID
 
-ROAD, BUILDING, CAR, MOVING_CAR, UNLABELED = 40, 50, 10, 252, 0
+ROAD, BUILDING, CAR, MOVING_CAR, UNLABELED = ID["road"], ID["building"], ID["car"], ID["moving-car"], ID["unlabeled"]
 
 
 def toy_scans(n_scans: int = 6, n_points: int = 2000, seed: int = 0, box_speed: float = 8.0,

@@ -11,13 +11,14 @@ from typing import Any
 
 import numpy as np
 
+from mos4d_bench.labels import LIDAR_MOS_MOVING, LIDAR_MOS_STATIC
+
 IGNORE = -1
 STATIC = 0
 MOVING = 1
 
 # Official SemanticKITTI MOS prediction export values.
-EXPORT_STATIC = 9
-EXPORT_MOVING = 251
+EXPORT_STATIC, EXPORT_MOVING = LIDAR_MOS_STATIC, LIDAR_MOS_MOVING
 
 
 @dataclass

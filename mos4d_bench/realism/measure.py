@@ -21,11 +21,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from mos4d_bench.realism.classes import GROUND_IDS, N_IDS, UNLABELED_IDS, folded, name
+from mos4d_bench.labels import GROUND_IDS, MOS_ONLY_IDS, N_IDS, UNLABELED_IDS, folded, name
 
-# LiDAR-MOS's label files (and converters that follow them) hold only 9 static and 251 moving: no
-# semantic class, so a class mix, the ground and per-class remission are not available from them.
-MOS_ONLY_IDS = frozenset({0, 1, 9, 251})
+# MOS_ONLY_IDS: LiDAR-MOS's label files (and converters that follow them) hold only 9 static and 251
+# moving, no semantic class, so a class mix, the ground and per-class remission are not available from them.
 
 
 class Histogram:

@@ -17,7 +17,7 @@ import json
 from functools import cache
 from importlib import resources
 
-from mos4d_bench.realism.classes import UNLABELED_IDS, folded, name
+from mos4d_bench.labels import UNLABELED_IDS, folded, name
 
 PUBLISHED = {"semantickitti-published": "semantickitti_published_v1.json"}
 

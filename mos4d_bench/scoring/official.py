@@ -26,11 +26,11 @@ import numpy as np
 from mos4d_bench.datasets.base import resolve_frames
 from mos4d_bench.datasets.kitti_io import DatasetError, frame_numbers
 from mos4d_bench.datasets.semantickitti import sequence_name
+from mos4d_bench.labels import MOS_STATIC_IDS
+from mos4d_bench.labels import MOVING_IDS as MOS_MOVING_IDS
 from mos4d_bench.scoring.confusion import iou
 
-# learning_map of semantic-kitti-mos.yaml: the ids it maps to "static"; 0/1 unlabeled, 251..259 moving.
-MOS_STATIC_IDS = (9, 10, 11, 13, 15, 16, 18, 20, 30, 31, 32, 40, 44, 48, 49, 50, 51, 52, 60, 70, 71, 72, 80, 81, 99)
-MOS_MOVING_IDS = tuple(range(251, 260))
+# semantic-kitti-mos.yaml's learning_map: MOS_STATIC_IDS -> static, 0/1 unlabeled, MOS_MOVING_IDS (251..259) moving.
 UNLABELED, STATIC_CLASS, MOVING_CLASS = 0, 1, 2
 
 

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mos4d_bench.labels import ID
 from mos4d_bench.sim import shapes
 from mos4d_bench.sim.route import Path
 from mos4d_bench.sim.shapes import Mesh
@@ -21,7 +22,9 @@ GAIT_PHASES = 8  # body poses per gait cycle of walkers and riders
 
 CAR, TRUCK, BUS, CYCLIST, PEDESTRIAN = 1, 2, 3, 4, 5  # indices into types.AGENT_CLASSES
 # (static, moving) SemanticKITTI ids per agent class.
-SEMANTIC = {CAR: (10, 252), TRUCK: (18, 258), BUS: (13, 257), CYCLIST: (31, 253), PEDESTRIAN: (30, 254)}
+SEMANTIC = {CAR: (ID["car"], ID["moving-car"]), TRUCK: (ID["truck"], ID["moving-truck"]),
+            BUS: (ID["bus"], ID["moving-bus"]), CYCLIST: (ID["bicyclist"], ID["moving-bicyclist"]),
+            PEDESTRIAN: (ID["person"], ID["moving-person"])}
 SEMANTIC_TABLE = np.zeros((6, 2), np.uint16)
 for _k, _ids in SEMANTIC.items():
     SEMANTIC_TABLE[_k] = _ids

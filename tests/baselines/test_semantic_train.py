@@ -19,9 +19,9 @@ from mos4d_bench.baselines.semantic_salsanext import SemanticSalsaNext
 from mos4d_bench.cli import app
 from mos4d_bench.datasets import open_sequence
 from mos4d_bench.env import ReplayEnv
+from mos4d_bench.labels import LABEL_NAMES
 from mos4d_bench.method import make_method
 from mos4d_bench.provenance import file_sha256
-from mos4d_bench.realism.classes import LABEL_NAMES
 from mos4d_bench.runner import run
 from mos4d_bench.testing import write_toy_sequence
 from mos4d_bench.training import trainers
