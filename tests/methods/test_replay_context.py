@@ -3,9 +3,12 @@ from there on, the scores and revisions of a replay from the sequence's start (r
 
 import pandas as pd
 import pytest
+import torch
 
 from mos4d_bench.datasets import open_sequence
 from mos4d_bench.method import make_method
+from mos4d_bench.methods.mapmos.network import build_network
+from mos4d_bench.methods.mapmos.settings import weights_bundle
 from mos4d_bench.runner import run
 from mos4d_bench.testing import write_toy_sequence
 
@@ -13,7 +16,8 @@ COUNTS = ["scan_index", "n_points", "tp_online", "fp_online", "fn_online", "tp_f
 SPECS = ["static", "random:p=0.3", "oracle", "movable", "sceneflow", "sceneflow:refine=false", "lmnet",
          "mos4d", "mos4d:strategy=window", "mos4d:strategy=latest", "mos4d:strategy=online",
          "mos4d:dt=0.2,strict=false",
-         "semantic-movable:W=256,strict=false"]  # its shipped model at a quarter of the width: fast enough for CI
+         "semantic-movable:W=256,strict=false",  # its shipped model at a quarter of the width: fast enough for CI
+         "mapmos:weights={mapmos}"]  # no weights are shipped: a small random network the fixture writes
 
 
 @pytest.fixture(scope="module")
@@ -22,8 +26,18 @@ def sequence(tmp_path_factory):
     return open_sequence(root, "00")
 
 
+@pytest.fixture(scope="module")
+def mapmos_weights(tmp_path_factory):
+    torch.manual_seed(0)
+    path = tmp_path_factory.mktemp("mapmos") / "small.pt"
+    torch.save(weights_bundle(build_network((4, 4, 8, 8, 8, 8, 4, 4), 4), {}), path)
+    return path
+
+
 @pytest.mark.parametrize("spec", SPECS)
-def test_a_replay_from_where_the_method_says_equals_the_whole_replay(spec, sequence, tmp_path, one_thread):
+def test_a_replay_from_where_the_method_says_equals_the_whole_replay(spec, sequence, tmp_path, one_thread,
+                                                                     mapmos_weights):
+    spec = spec.format(mapmos=mapmos_weights)
     whole = run(spec, sequence, out=tmp_path / "whole")
     assert whole["n_scans"] == len(sequence)
     full = pd.read_csv(tmp_path / "whole" / "per_scan.csv")[COUNTS]
