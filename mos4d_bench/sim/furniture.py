@@ -3,20 +3,16 @@ bicycles and motorcycles, bins and utility cabinets (SemanticKITTI's other-objec
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from mos4d_bench.sim import shapes
 from mos4d_bench.sim.classes import BICYCLE, MOTORCYCLE, OTHER_OBJECT, POLE, TRAFFIC_SIGN, VEGETATION
 from mos4d_bench.sim.facades import axis_box
 from mos4d_bench.sim.shapes import METAL
-
-if TYPE_CHECKING:
-    from mos4d_bench.sim.block import Block
+from mos4d_bench.sim.site import Site
 
 
-def furnish(block: Block, s: int) -> None:
+def furnish(block: Site, s: int) -> None:
     """Street trees (in the verge if there is one), lamp posts, signs, bicycles, motorcycles, bins."""
     d, rng, bg = block.d, block.rng, block.bg
     along, _, inward, _ = block.side(s)

@@ -3,19 +3,15 @@ fences between neighbouring yards, bushes between the sidewalk and the houses.""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from mos4d_bench.sim import shapes
 from mos4d_bench.sim.classes import BUILDING, FENCE, VEGETATION
 from mos4d_bench.sim.shapes import FOLIAGE
-
-if TYPE_CHECKING:
-    from mos4d_bench.sim.block import Block
+from mos4d_bench.sim.site import Site
 
 
-def property_line(block: Block, s: int, edge: float, u0: float, u1: float) -> None:
+def property_line(block: Site, s: int, edge: float, u0: float, u1: float) -> None:
     """A hedge, fence or low wall along the front of a lot, open at the driveways."""
     d, rng = block.d, block.rng
     r = rng.random()
@@ -57,7 +53,7 @@ def property_line(block: Block, s: int, edge: float, u0: float, u1: float) -> No
                 block.b.add(shapes.box((p1 - p0, 0.05, f), (0, 0, h + f / 2), rng.uniform(0.3, 0.5)).placed(
                     yaw, (x, y, z)), FENCE)
 
-def front_yard(block: Block, s: int, edge: float, u0: float, u1: float, depth: float, density: float = 1.0) -> None:
+def front_yard(block: Site, s: int, edge: float, u0: float, u1: float, depth: float, density: float = 1.0) -> None:
     """Bushes between the property line and the house: what the street sees of a garden."""
     rng = block.rng
     if depth < 2.0:
@@ -72,7 +68,7 @@ def front_yard(block: Block, s: int, edge: float, u0: float, u1: float, depth: f
         z = block.ground_height((x, y))
         block.b.add(shapes.blob((r, r * rng.uniform(0.6, 1.0), rz), (x, y, z + rz * 0.6), FOLIAGE, rng), VEGETATION)
 
-def side_fence(block: Block, s: int, edge: float, u: float, depth: float) -> None:
+def side_fence(block: Site, s: int, edge: float, u: float, depth: float) -> None:
     """A fence between two front yards, from the property line back to the houses."""
     if block.rng.random() > 0.6 * block.d.fence_prob or depth < 1.5 or u > block.inner_hi[block.side(s)[0]] - 3:
         return

@@ -15,6 +15,7 @@ ROOTS = {"mos4d_bench": REPO / "mos4d_bench", "mos4d_bench.methods": REPO / "met
 
 LAYERS = [
     ["mos4d_bench", "mos4d_bench.types", "mos4d_bench.registry", "mos4d_bench.seeding", "mos4d_bench.provenance",
+     "mos4d_bench.labels",
      "mos4d_bench.fingerprint", "mos4d_bench.progress"],
     ["mos4d_bench.datasets", "mos4d_bench.sim", "mos4d_bench.sparse", "mos4d_bench.viz"],
     ["mos4d_bench.scoring", "mos4d_bench.realism"],
@@ -22,7 +23,7 @@ LAYERS = [
     ["mos4d_bench.method", "mos4d_bench.spaces"],
     ["mos4d_bench.env", "mos4d_bench.training", "mos4d_bench.weights"],
     ["mos4d_bench.methods", "mos4d_bench.baselines"],
-    ["mos4d_bench.runner", "mos4d_bench.testing", "mos4d_bench.checks"],
+    ["mos4d_bench.runner", "mos4d_bench.testing", "mos4d_bench.checks", "mos4d_bench.maps"],
     ["trainers"],  # a method's trainer (methods/NAME/train.py) may run the method through the loop
     ["mos4d_bench.suites"],
     ["mos4d_bench.report"],
@@ -52,13 +53,9 @@ def import_graph() -> dict[str, dict[str, int]]:
         package = name if path.name == "__init__.py" else name.rpartition(".")[0]
         edges: dict[str, int] = {}
         tree = ast.parse(path.read_text())
-        # Imports only type checkers see (`if TYPE_CHECKING:`) never run, so they cannot form a cycle.
-        typing_only = {id(n) for block in ast.walk(tree) if isinstance(block, ast.If)
-                       and getattr(block.test, "id", getattr(block.test, "attr", None)) == "TYPE_CHECKING"
-                       for stmt in block.body for n in ast.walk(stmt)}
+        # Imports only type checkers see (`if TYPE_CHECKING:`) count too: a circle through them is still a
+        # circle in the design, and the layers forbid them as they forbid any import.
         for node in ast.walk(tree):
-            if id(node) in typing_only:
-                continue
             if isinstance(node, ast.Import):
                 targets = [alias.name for alias in node.names]
             elif isinstance(node, ast.ImportFrom):
