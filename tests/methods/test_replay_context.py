@@ -13,7 +13,7 @@ from mos4d_bench.runner import run
 from mos4d_bench.testing import write_toy_sequence
 
 COUNTS = ["scan_index", "n_points", "tp_online", "fp_online", "fn_online", "tp_final", "fp_final", "fn_final"]
-SPECS = ["static", "random:p=0.3", "oracle", "movable", "sceneflow", "sceneflow:refine=false", "lmnet",
+SPECS = ["static", "random:p=0.3", "oracle", "movable", "sceneflow", "sceneflow:refine=false", "lmnet", "freespace",
          "mos4d", "mos4d:strategy=window", "mos4d:strategy=latest", "mos4d:strategy=online",
          "mos4d:dt=0.2,strict=false",
          "semantic-movable:W=256,strict=false",  # its shipped model at a quarter of the width: fast enough for CI
