@@ -7,6 +7,7 @@ from mos4d_bench.cli import (  # noqa: F401 (each module registers its commands)
     demo,
     describe,
     leaderboard,
+    maps,
     realism,
     run,
     score,
