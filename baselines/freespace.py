@@ -16,8 +16,9 @@ Rays are sampled at half-voxel steps (a few voxels clipped at their corners are 
 a ray does not reach) and stop ``margin`` before their end point, so that a ray grazing the surface
 it ends on does not empty it. Points within ``ground_tolerance`` of the lowest point of their
 ``ground_cell`` column (the ground, almost) are hits but cast no ray: rays to the ground meet it at
-grazing angles and would empty the ground in front of them (the ground-aware variant of Octomap in
-KTH-RPL/DynamicMap_Benchmark does the same); 0 casts every ray.
+grazing angles and would empty the ground in front of them; 0 casts every ray. (DynamicMap_Benchmark's
+"Octomap w G" fits a ground plane instead, casts rays to its points without marking their ends
+occupied, and keeps every ground point in its map.)
 
 Defaults, and why:
 
@@ -30,6 +31,8 @@ Defaults, and why:
   stops at 50 m; far rays are sparse and graze everything).
 - ``margin=0.8`` m (two voxels) before each end point.
 - ``horizon=10`` scans (1 s at 10 Hz): long enough for the sensor to see through a passing car's trail.
+- ``ground_cell=2`` m, ``ground_tolerance=0.1`` m: chosen on the synthetic validation sequence 08 (scans
+  0-39, IoU_MOS): 0.70, against 0.61 at 0.15, 0.51 at 0.3, 0.69 at 0.05 and 0.63 casting every ray.
 
 The map is a fixed grid of ``(2 max_range / voxel)^2 x (25 m / voxel)`` cells (power-of-two sides)
 addressed modulo its size, each cell tagged with the voxel it holds: memory stays bounded over any
