@@ -17,9 +17,9 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from mos4d_bench.baselines.lmnet.data import CachedSequence, reopen_cache
-from mos4d_bench.baselines.lmnet.projection import RangeProjection
-from mos4d_bench.baselines.lmnet.residuals import Normalisation, base_channels
+from mos4d_bench.baselines.range_image.data import CachedSequence, reopen_cache
+from mos4d_bench.baselines.range_image.projection import RangeProjection
+from mos4d_bench.baselines.range_image.residuals import Normalisation, base_channels
 from mos4d_bench.baselines.semantic_network import arch_entry, parse_widths
 from mos4d_bench.labels import CLASS_NAMES, LEARNING_MAP, LEARNING_MAP_INV
 from mos4d_bench.progress import track

@@ -1,9 +1,10 @@
 """The networks a ``semantic-movable`` model folder may hold, named by its ``arch_cfg.yaml``'s ``arch``.
 
 - ``SalsaNext`` (and a folder with no ``arch.name``, as the SalsaNext semantic release's): the
-  release's network, 32-256 channels, 6.7 M parameters (:class:`~mos4d_bench.baselines.lmnet.salsanext.SalsaNext`).
+  release's network, 32-256 channels, 6.7 M parameters
+  (:class:`~mos4d_bench.baselines.range_image.salsanext.SalsaNext`).
 - ``RangeNet`` with ``arch.widths``: this project's small SalsaNext-style encoder-decoder, the
-  backbone ``lmnet`` trains (:class:`~mos4d_bench.baselines.lmnet.network.RangeNet`; not Milioto's
+  backbone ``lmnet`` trains (:class:`~mos4d_bench.baselines.range_image.network.RangeNet`; not Milioto's
   RangeNet++), with one output per class and a softmax, as SalsaNext ends. At ``lmnet``'s widths
   it costs what ``lmnet``'s network costs, so the two range-image baselines differ in what they
   learn (classes or motion), not in their size; the full SalsaNext costs ~6x as much per scan on a
@@ -19,8 +20,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from mos4d_bench.baselines.lmnet.network import RangeNet
-from mos4d_bench.baselines.lmnet.salsanext import SalsaNext
+from mos4d_bench.baselines.range_image.network import RangeNet
+from mos4d_bench.baselines.range_image.salsanext import SalsaNext
 
 SALSANEXT, RANGENET = "SalsaNext", "RangeNet"
 DEFAULT_WIDTHS = (16, 16, 32, 64, 64)  # lmnet's (baselines/lmnet/train.py)

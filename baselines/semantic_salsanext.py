@@ -11,7 +11,7 @@ It reads the SalsaNext semantic release's model folder, the layout its ``train.p
 - ``data_cfg.yaml``: ``learning_map_inv``, class -> raw SemanticKITTI id (20 classes).
 
 A scan is projected to a range image as RangeNet++'s ``laserscan.py`` does (the ``lmnet``
-convention of :mod:`mos4d_bench.baselines.lmnet.projection`, which LiDAR-MOS copied from it),
+convention of :mod:`mos4d_bench.baselines.range_image.projection`, which LiDAR-MOS copied from it),
 the five channels normalised with the release's means and stds and zero outside the mask; the
 network (the release's SalsaNext with 20 classes and 5 input channels, or the small one that
 ``arch: {name: RangeNet, widths}`` names: :mod:`mos4d_bench.baselines.semantic_network`) labels
@@ -29,11 +29,11 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from mos4d_bench.baselines.lmnet.postprocess import rangenet_knn_votes
-from mos4d_bench.baselines.lmnet.projection import RangeProjection
-from mos4d_bench.baselines.lmnet.release import _get, _yaml, check_state
-from mos4d_bench.baselines.lmnet.residuals import Normalisation, base_channels, normalise
-from mos4d_bench.baselines.lmnet.salsanext import strip_data_parallel
+from mos4d_bench.baselines.range_image.postprocess import rangenet_knn_votes
+from mos4d_bench.baselines.range_image.projection import RangeProjection
+from mos4d_bench.baselines.range_image.release_files import check_state, get, read_yaml
+from mos4d_bench.baselines.range_image.residuals import Normalisation, base_channels, normalise
+from mos4d_bench.baselines.range_image.salsanext import strip_data_parallel
 from mos4d_bench.baselines.semantic_network import build, describe, read_arch
 from mos4d_bench.method import SequenceInfo
 from mos4d_bench.provenance import file_sha256
@@ -58,12 +58,12 @@ def read_semantic_release(path: str | Path) -> dict[str, Any]:
     if weights_file is None:
         raise WeightsNotFoundError(f"{folder}: no {' or '.join(CHECKPOINT_NAMES)} checkpoint")
     arch_path, data_path = folder / "arch_cfg.yaml", folder / "data_cfg.yaml"
-    arch, data = _yaml(arch_path), _yaml(data_path)
-    sensor = _get(arch, "dataset.sensor", arch_path)
-    means, stds = list(_get(sensor, "img_means", arch_path)), list(_get(sensor, "img_stds", arch_path))
+    arch, data = read_yaml(arch_path), read_yaml(data_path)
+    sensor = get(arch, "dataset.sensor", arch_path)
+    means, stds = list(get(sensor, "img_means", arch_path)), list(get(sensor, "img_stds", arch_path))
     if len(means) != 5 or len(stds) != 5:
         raise WeightsError(f"{arch_path}: img_means and img_stds need 5 values (range, x, y, z, remission)")
-    inv = {int(k): int(v) for k, v in dict(_get(data, "learning_map_inv", data_path)).items()}
+    inv = {int(k): int(v) for k, v in dict(get(data, "learning_map_inv", data_path)).items()}
     if sorted(inv) != list(range(len(inv))) or len(inv) < 2:
         raise WeightsError(f"{data_path}: learning_map_inv must number the classes 0..n-1, got {sorted(inv)}")
     try:
@@ -72,10 +72,10 @@ def read_semantic_release(path: str | Path) -> dict[str, Any]:
         raise WeightsError(str(e)) from None
     knn = (arch.get("post") or {}).get("KNN") or {}
     params = knn.get("params") or {}
-    settings = {"H": int(_get(sensor, "img_prop.height", arch_path)),
-                "W": int(_get(sensor, "img_prop.width", arch_path)),
-                "fov_up": float(_get(sensor, "fov_up", arch_path)),
-                "fov_down": float(_get(sensor, "fov_down", arch_path)),
+    settings = {"H": int(get(sensor, "img_prop.height", arch_path)),
+                "W": int(get(sensor, "img_prop.width", arch_path)),
+                "fov_up": float(get(sensor, "fov_up", arch_path)),
+                "fov_down": float(get(sensor, "fov_down", arch_path)),
                 "knn": bool(knn.get("use", False)),
                 **{ours: params[theirs] for ours, theirs in (("k", "knn"), ("search", "search"), ("sigma", "sigma"),
                                                              ("cutoff", "cutoff")) if theirs in params}}

@@ -5,7 +5,7 @@ x, y, z, remission) is by default the small SalsaNext-style one ``lmnet`` trains
 widths (``widths=salsanext``: the semantic SalsaNext release's, ~6x the cost per scan), on range
 images projected as
 RangeNet++'s ``laserscan.py`` does (the ``lmnet`` convention of
-:mod:`mos4d_bench.baselines.lmnet.projection`), the channels normalised with the training set's
+:mod:`mos4d_bench.baselines.range_image.projection`), the channels normalised with the training set's
 mean and std. The run folder is a model folder :mod:`mos4d_bench.baselines.semantic_salsanext`
 reads: ``best.pt`` (``{"state_dict", ...}``) beside ``arch_cfg.yaml`` (geometry, normalisation, kNN)
 and ``data_cfg.yaml`` (``learning_map_inv``), so ``semantic-movable:weights=OUT/best.pt`` runs it;
@@ -46,9 +46,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from mos4d_bench.baselines.lmnet.data import cache_key, load_batch, normalisation
-from mos4d_bench.baselines.lmnet.projection import RangeProjection
-from mos4d_bench.baselines.lmnet.residuals import Normalisation
+from mos4d_bench.baselines.range_image.data import cache_key, load_batch, normalisation
+from mos4d_bench.baselines.range_image.projection import RangeProjection
+from mos4d_bench.baselines.range_image.residuals import Normalisation
 from mos4d_bench.baselines.semantic_data import (
     CACHE_VERSION,
     CLASS_NAMES,

@@ -7,8 +7,8 @@ and hashes each file's syntax tree without docstrings, so comments, docstrings a
 formatting do not make a result stale while any change to what runs does.
 
 >>> a = code_fingerprint(["mos4d_bench.scoring.confusion"])
->>> a["modules"][:2]
-['mos4d_bench', 'mos4d_bench.scoring']
+>>> "mos4d_bench.scoring.confusion" in a["modules"], a["modules"][0]
+(True, 'mos4d_bench')
 >>> len(a["sha256"])
 64
 """

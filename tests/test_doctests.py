@@ -28,7 +28,7 @@ MODULES = modules_with_examples()
 
 def test_examples_are_found_in_every_layer():
     for name in ("mos4d_bench.env", "mos4d_bench.runner", "mos4d_bench.scoring.scorer", "mos4d_bench.method",
-                 "mos4d_bench.baselines.lmnet.postprocess"):
+                 "mos4d_bench.baselines.range_image.postprocess"):
         assert name in MODULES
 
 

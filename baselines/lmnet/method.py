@@ -28,11 +28,11 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from mos4d_bench.baselines.lmnet.network import RangeNet, parameter_count
-from mos4d_bench.baselines.lmnet.postprocess import knn_scores, rangenet_knn_votes, release_moving_scores
-from mos4d_bench.baselines.lmnet.projection import CONVENTIONS, RangeProjection
 from mos4d_bench.baselines.lmnet.release import LMNetWeights, from_bundle, read_weights
-from mos4d_bench.baselines.lmnet.residuals import Normalisation, ResidualHistory, base_channels, normalise
+from mos4d_bench.baselines.range_image.network import RangeNet, parameter_count
+from mos4d_bench.baselines.range_image.postprocess import knn_scores, rangenet_knn_votes, release_moving_scores
+from mos4d_bench.baselines.range_image.projection import CONVENTIONS, RangeProjection
+from mos4d_bench.baselines.range_image.residuals import Normalisation, ResidualHistory, base_channels, normalise
 from mos4d_bench.method import Method, SequenceInfo, parse_value
 from mos4d_bench.types import StepOutput
 from mos4d_bench.weights import WeightsError, WeightsNotFoundError, resolve_settings, shipped_names, shipped_weights

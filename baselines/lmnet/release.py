@@ -25,12 +25,12 @@ from typing import Any
 import torch
 from torch import nn
 
-from mos4d_bench.baselines.lmnet.network import RangeNet
-from mos4d_bench.baselines.lmnet.salsanext import SalsaNext, strip_data_parallel
+from mos4d_bench.baselines.range_image.network import RangeNet
+from mos4d_bench.baselines.range_image.release_files import RELEASE_WEIGHTS, check_state, get, read_yaml
+from mos4d_bench.baselines.range_image.salsanext import SalsaNext, strip_data_parallel
 from mos4d_bench.provenance import file_sha256
 from mos4d_bench.weights import WeightsError, WeightsNotFoundError, load_checkpoint_file, plain
 
-RELEASE_WEIGHTS = "SalsaNext_valid_best"
 # The residual images' range limits: LiDAR-MOS config/data_preparing.yaml (not in arch_cfg.yaml).
 RELEASE_RESIDUAL_RANGE = (2.0, 50.0)
 
@@ -61,44 +61,6 @@ class LMNetWeights:
         return net
 
 
-def check_state(net: nn.Module, state: Mapping[str, Any], path: Path) -> None:
-    """Raise naming the file and the first key of ``net`` that ``state`` lacks or has in another shape."""
-    for key, want in net.state_dict().items():
-        got = state.get(key)
-        if not isinstance(got, torch.Tensor):
-            raise WeightsError(f"{path}: network key {key!r} is missing ({sum(k in state for k in net.state_dict())} "
-                               f"of {len(net.state_dict())} found)")
-        if got.shape != want.shape:
-            raise WeightsError(f"{path}: network key {key!r} has shape {tuple(got.shape)}, the network needs "
-                               f"{tuple(want.shape)}")
-
-
-def _yaml(path: Path) -> dict[str, Any]:
-    try:
-        import yaml
-    except ImportError:
-        raise WeightsError(f"{path}: reading a LiDAR-MOS model folder needs PyYAML (pip install pyyaml)") from None
-    if not path.is_file():
-        raise WeightsNotFoundError(f"{path} not found (a LiDAR-MOS model folder holds {RELEASE_WEIGHTS}, "
-                                   "arch_cfg.yaml and data_cfg.yaml)")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise WeightsError(f"{path}: not valid YAML ({' '.join(str(exc).split())[:120]})") from None
-    if not isinstance(data, dict):
-        raise WeightsError(f"{path}: expected a YAML mapping")
-    return data
-
-
-def _get(cfg: Mapping[str, Any], dotted: str, path: Path) -> Any:
-    node: Any = cfg
-    for part in dotted.split("."):
-        if not isinstance(node, Mapping) or part not in node:
-            raise WeightsError(f"{path}: missing {dotted}")
-        node = node[part]
-    return node
-
-
 def is_release(path: str | Path) -> bool:
     """A release model folder, or its ``SalsaNext_valid_best`` next to an ``arch_cfg.yaml``."""
     path = Path(path)
@@ -111,16 +73,16 @@ def read_release(path: str | Path) -> LMNetWeights:
     path = Path(path)
     folder, weights_file = (path, path / RELEASE_WEIGHTS) if path.is_dir() else (path.parent, path)
     arch_path, data_path = folder / "arch_cfg.yaml", folder / "data_cfg.yaml"
-    arch, data = _yaml(arch_path), _yaml(data_path)
-    if not _get(arch, "train.residual", arch_path):
+    arch, data = read_yaml(arch_path), read_yaml(data_path)
+    if not get(arch, "train.residual", arch_path):
         raise WeightsError(f"{arch_path}: train.residual is false (stacked scans, not residual images): "
                            "only LMNet's residual-image models are supported")
-    n_res = int(_get(arch, "train.n_input_scans", arch_path))
-    sensor = _get(arch, "dataset.sensor", arch_path)
-    means, stds = list(_get(sensor, "img_means", arch_path)), list(_get(sensor, "img_stds", arch_path))
+    n_res = int(get(arch, "train.n_input_scans", arch_path))
+    sensor = get(arch, "dataset.sensor", arch_path)
+    means, stds = list(get(sensor, "img_means", arch_path)), list(get(sensor, "img_stds", arch_path))
     if len(means) != 5 or len(stds) != 5:
         raise WeightsError(f"{arch_path}: img_means and img_stds need 5 values (range, x, y, z, remission)")
-    inv = {int(k): int(v) for k, v in dict(_get(data, "learning_map_inv", data_path)).items()}
+    inv = {int(k): int(v) for k, v in dict(get(data, "learning_map_inv", data_path)).items()}
     classes = sorted(inv)
     if classes != list(range(len(classes))):
         raise WeightsError(f"{data_path}: learning_map_inv must number the classes 0..n-1, got {classes}")
@@ -130,8 +92,8 @@ def read_release(path: str | Path) -> LMNetWeights:
     knn = (arch.get("post") or {}).get("KNN") or {}
     params = knn.get("params") or {}
     settings = {
-        "H": int(_get(sensor, "img_prop.height", arch_path)), "W": int(_get(sensor, "img_prop.width", arch_path)),
-        "fov_up": float(_get(sensor, "fov_up", arch_path)), "fov_down": float(_get(sensor, "fov_down", arch_path)),
+        "H": int(get(sensor, "img_prop.height", arch_path)), "W": int(get(sensor, "img_prop.width", arch_path)),
+        "fov_up": float(get(sensor, "fov_up", arch_path)), "fov_down": float(get(sensor, "fov_down", arch_path)),
         "n_residuals": n_res, "mean": [float(v) for v in means], "std": [float(v) for v in stds],
         "convention": "lmnet", "vote": "hard", "knn": bool(knn.get("use", False)),
         **{ours: params[theirs] for ours, theirs in (("k", "knn"), ("search", "search"), ("sigma", "sigma"),

@@ -33,11 +33,11 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from mos4d_bench.baselines.lmnet.data import cache_key, cache_sequence, load_batch, normalisation
 from mos4d_bench.baselines.lmnet.method import WEIGHTS_DIR, LMNetMethod, build_network
-from mos4d_bench.baselines.lmnet.network import SALSANEXT_PARAMETERS, parameter_count
-from mos4d_bench.baselines.lmnet.projection import RangeProjection
-from mos4d_bench.baselines.lmnet.residuals import Normalisation
+from mos4d_bench.baselines.range_image.data import cache_key, cache_sequence, load_batch, normalisation
+from mos4d_bench.baselines.range_image.network import SALSANEXT_PARAMETERS, parameter_count
+from mos4d_bench.baselines.range_image.projection import RangeProjection
+from mos4d_bench.baselines.range_image.residuals import Normalisation
 from mos4d_bench.datasets.poses import describe
 from mos4d_bench.method import SequenceInfo
 from mos4d_bench.progress import track

@@ -135,3 +135,23 @@ def test_modules_stay_small():
     big = [f"{p.relative_to(REPO)} ({n} lines)" for p in [*modules().values(), *(REPO / "benchmarks").glob("*.py")]
            if "sim" not in p.relative_to(REPO).parts and (n := len(p.read_text().splitlines())) > 320]
     assert not big, f"modules over 320 lines: {big}"
+
+
+def _home(module: str) -> str:
+    """The package a module belongs to: ``mos4d_bench.sim``, ``mos4d_bench.baselines.lmnet``, ..."""
+    parts = module.split(".")
+    return ".".join(parts[:3 if parts[1:2] in (["methods"], ["baselines"]) else 2])
+
+
+def test_no_private_names_cross_packages():
+    """A ``_name`` is its package's own: another package importing it couples to what may change unannounced."""
+    crossing = []
+    for name, path in modules().items():
+        if not name.startswith("mos4d_bench."):
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("mos4d_bench."):
+                private = [a.name for a in node.names if a.name.startswith("_") and not a.name.startswith("__")]
+                if private and _home(node.module) != _home(name):
+                    crossing.append(f"{name} imports {', '.join(private)} from {node.module}")
+    assert not crossing, crossing

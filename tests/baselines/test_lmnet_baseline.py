@@ -5,10 +5,10 @@ import pytest
 import torch
 
 from mos4d_bench.baselines.lmnet.method import LMNetMethod
-from mos4d_bench.baselines.lmnet.network import RangeNet, parameter_count
-from mos4d_bench.baselines.lmnet.postprocess import knn_scores
-from mos4d_bench.baselines.lmnet.projection import RangeProjection
-from mos4d_bench.baselines.lmnet.residuals import ResidualHistory
+from mos4d_bench.baselines.range_image.network import RangeNet, parameter_count
+from mos4d_bench.baselines.range_image.postprocess import knn_scores
+from mos4d_bench.baselines.range_image.projection import RangeProjection
+from mos4d_bench.baselines.range_image.residuals import ResidualHistory
 from mos4d_bench.datasets import open_sequence
 from mos4d_bench.method import SequenceInfo, make_method
 from mos4d_bench.runner import run

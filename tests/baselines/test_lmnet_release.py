@@ -14,11 +14,11 @@ import yaml
 from typer.testing import CliRunner
 
 from mos4d_bench.baselines.lmnet.method import LMNetMethod
-from mos4d_bench.baselines.lmnet.postprocess import rangenet_knn_votes, release_moving_scores
-from mos4d_bench.baselines.lmnet.projection import RangeProjection
 from mos4d_bench.baselines.lmnet.release import read_release
-from mos4d_bench.baselines.lmnet.residuals import ResidualHistory
-from mos4d_bench.baselines.lmnet.salsanext import MOS_PARAMETERS, SalsaNext
+from mos4d_bench.baselines.range_image.postprocess import rangenet_knn_votes, release_moving_scores
+from mos4d_bench.baselines.range_image.projection import RangeProjection
+from mos4d_bench.baselines.range_image.residuals import ResidualHistory
+from mos4d_bench.baselines.range_image.salsanext import MOS_PARAMETERS, SalsaNext
 from mos4d_bench.cli import app
 from mos4d_bench.provenance import file_sha256
 from mos4d_bench.testing import write_toy_sequence
@@ -203,5 +203,5 @@ def test_lmnet_convention_masks_point_zero_and_clips_residual_ranges():
 
 @pytest.mark.parametrize("module", ["salsanext", "postprocess", "projection", "residuals", "network"])
 def test_docstring_examples(module):
-    result = doctest.testmod(importlib.import_module(f"mos4d_bench.baselines.lmnet.{module}"))
+    result = doctest.testmod(importlib.import_module(f"mos4d_bench.baselines.range_image.{module}"))
     assert result.failed == 0 and result.attempted > 0

@@ -5,7 +5,7 @@ import pytest
 import torch
 import yaml
 
-from mos4d_bench.baselines.lmnet.salsanext import SalsaNext
+from mos4d_bench.baselines.range_image.salsanext import SalsaNext
 from mos4d_bench.checks import check_method
 from mos4d_bench.datasets import open_sequence
 from mos4d_bench.method import make_method

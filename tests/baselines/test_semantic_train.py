@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 
 from mos4d_bench.baselines import semantic_data as st
 from mos4d_bench.baselines import semantic_train
-from mos4d_bench.baselines.lmnet.projection import RangeProjection
+from mos4d_bench.baselines.range_image.projection import RangeProjection
 from mos4d_bench.baselines.semantic_salsanext import SemanticSalsaNext
 from mos4d_bench.cli import app
 from mos4d_bench.datasets import open_sequence

@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from mos4d_bench.baselines.lmnet.projection import RangeProjection
-from mos4d_bench.baselines.lmnet.residuals import Normalisation, ResidualHistory, base_channels
+from mos4d_bench.baselines.range_image.projection import RangeProjection
+from mos4d_bench.baselines.range_image.residuals import Normalisation, ResidualHistory, base_channels
 from mos4d_bench.progress import track
 
 

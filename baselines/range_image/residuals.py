@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mos4d_bench.baselines.lmnet.projection import ProjectedScan, RangeProjection
+from mos4d_bench.baselines.range_image.projection import ProjectedScan, RangeProjection
 
 # Channel order of the network input before the residuals.
 BASE_CHANNELS = ("range", "x", "y", "z", "remission")
