@@ -28,6 +28,7 @@ import numpy as np
 # Range-image size and vertical field of view (degrees) per sensor profile.
 SENSOR_PROFILES: dict[str, dict[str, float]] = {
     "hdl64": {"H": 64, "W": 2048, "fov_up": 3.0, "fov_down": -25.0},
+    "hdl32": {"H": 32, "W": 1024, "fov_up": 10.67, "fov_down": -30.67},
     "vlp16": {"H": 16, "W": 1024, "fov_up": 15.0, "fov_down": -15.0},
     "os128": {"H": 128, "W": 1024, "fov_up": 22.5, "fov_down": -22.5},
 }

@@ -27,7 +27,7 @@ def _realism_table(title: str, realism: dict) -> Table:
 def simulate(
     out: Path = typer.Argument(..., help="Dataset root to write (OUT/sequences/XX/...)."),
     domain: str = typer.Option("urban", help="World domain: urban (KITTI-like) or park (Apollo-like)."),
-    sensor: str = typer.Option("hdl64", help="Sensor profile: hdl64, vlp16 or os128."),
+    sensor: str = typer.Option("hdl64", help="Sensor profile: hdl64, hdl32 (nuScenes), vlp16 or os128."),
     sequences: str = typer.Option("00", help="Comma-separated sequence ids, e.g. 00,01; A-B is a range (11-58)."),
     scans: int = typer.Option(200, help="Scans per sequence."),
     seed: int = typer.Option(0, help="Seed; the same seed and options give byte-identical files."),

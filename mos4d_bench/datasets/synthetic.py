@@ -95,7 +95,7 @@ def default_root(domain: str = "urban", sensor: str = "hdl64", preset: str = "de
 
     Args:
         domain: ``urban`` or ``park``.
-        sensor: ``hdl64``, ``vlp16`` or ``os128``.
+        sensor: ``hdl64``, ``hdl32``, ``vlp16`` or ``os128``.
         preset: ``default`` or ``tiny`` (see the module docstring).
         progress: show a progress bar while generating.
     """

@@ -114,7 +114,7 @@ def simulate(out_root: str | Path, domain: str = "urban", sensor: str = "hdl64",
             "sensor": sensor,
             "seed": int(seed), "sequence": seq, "n_scans": n_scans, "azimuth": world.sensor.azimuth,
             "beams": world.sensor.n_beams, "scan_period": world.sensor.scan_period,
-            "sensor_height": world.domain.sensor_height, "agent_density": float(agent_density), "traffic": traffic,
+            "sensor_height": world.sensor_height, "agent_density": float(agent_density), "traffic": traffic,
             "pose_source": source, "caster": caster, "rolling_shutter": False,
             "moving_speed_threshold": 0.1, "realism": stats.summary(),
         }

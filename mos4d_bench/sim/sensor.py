@@ -21,7 +21,7 @@ class SensorProfile:
     """A rotating multi-beam LiDAR.
 
     Attributes:
-        name: profile name (``hdl64``, ``vlp16``, ``os128``).
+        name: profile name (``hdl64``, ``hdl32``, ``vlp16``, ``os128``).
         elevations_deg: beam elevations, top beam first.
         azimuth: firing steps per revolution.
         max_range: returns beyond this (m) are lost.
@@ -37,6 +37,8 @@ class SensorProfile:
             brighter and darker remission in real scans).
         divergence: beam divergence (rad): grazing hits spread over a footprint, whose
             depth adds range noise.
+        mount_height: the sensor's height above the road (m) where a dataset fixes it with the
+            sensor (nuScenes' roof mount); None: the domain's vehicle decides.
     """
 
     name: str
@@ -50,6 +52,7 @@ class SensorProfile:
     beam_offset_z: tuple[float, ...] | None = None
     beam_gain: tuple[float, ...] | None = None
     divergence: float = 0.002
+    mount_height: float | None = None
 
     @property
     def n_beams(self) -> int:
@@ -139,8 +142,21 @@ def _hdl64() -> SensorProfile:
                          beam_gain=tuple(float(round(v, 4)) for v in gains))
 
 
+def _hdl32() -> SensorProfile:
+    """nuScenes' Velodyne HDL-32E (LIDAR_TOP): 32 lasers every 4/3 deg from +10.67 to -30.67 deg, spinning
+    at 20 Hz (0.05 s) with ~1080 firings per turn, returns to ~100 m (the sample's farthest are ~105 m),
+    2 cm accuracy, a gain per laser; on nuScenes' roof mount, 1.84 m above the road (its calibrated
+    sensor height over the ego frame's ground plane).
+    """
+    elevations = tuple(float(round(v, 4)) for v in np.linspace(10.67, -30.67, 32))
+    gains = np.exp(np.random.default_rng(32).normal(0.0, 0.12, 32))  # one physical unit, as hdl64's
+    return SensorProfile("hdl32", elevations, azimuth=1080, max_range=100.0, range_noise=0.02, scan_period=0.05,
+                         beam_gain=tuple(float(round(v, 4)) for v in gains), mount_height=1.84)
+
+
 PROFILES: dict[str, SensorProfile] = {
     "hdl64": _hdl64(),
+    "hdl32": _hdl32(),
     # VLP-16: 16 beams every 2 deg over +-15 deg, 100 m; the sparse case.
     "vlp16": SensorProfile("vlp16", tuple(float(v) for v in np.linspace(15.0, -15.0, 16)),
                            azimuth=1800, max_range=100.0, range_noise=0.03),

@@ -134,7 +134,8 @@ class World:
             a.track()
             self._agent_z.append(self.ground.height(a.xy))
         self.scene = build_scene(self.domain, self.grid, self.ground, self.corridor, parked, scene_rng, next_instance)
-        self.poses = self.ego.poses(self.times, self.domain.sensor_height, self.ground,
+        self.sensor_height = self.sensor.mount_height or self.domain.sensor_height
+        self.poses = self.ego.poses(self.times, self.sensor_height, self.ground,
                                     np.deg2rad(self.domain.mount_pitch_deg))
         self._static = CASTERS[caster](self.scene.vertices, self.scene.faces)
         self._agent_caster = AgentCaster(CASTERS[caster], self.sensor.elevations_deg, self.sensor.azimuth,
@@ -143,7 +144,7 @@ class World:
         self._dir_cols = [np.ascontiguousarray(self._dirs[:, i]) for i in range(3)]
         self._dz = self.sensor.ray_offsets_z()
         self._gain = self.sensor.ray_gains()
-        self._free = ~body_mask(self._dirs, self._dz, self.domain.sensor_height)
+        self._free = ~body_mask(self._dirs, self._dz, self.sensor_height)
         self._agent_xy = np.stack([a.xy for a in self.agents], 1) if self.agents else np.zeros((n_scans, 0, 2))
         self._radius = np.array([a.radius() for a in self.agents])
 

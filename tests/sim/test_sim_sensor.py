@@ -55,13 +55,31 @@ def test_vlp16_and_os128():
     assert PROFILES["os128"].n_beams == 128
 
 
+def test_hdl32_is_nuscenes_roof_sensor_and_its_scans_are_nuscenes_sized(tmp_path):
+    p = PROFILES["hdl32"]
+    el = np.array(p.elevations_deg)
+    assert p.n_beams == 32 and el[0] == pytest.approx(10.67) and el[-1] == pytest.approx(-30.67)
+    np.testing.assert_allclose(np.diff(el), -4 / 3, atol=1e-3)
+    assert p.scan_period == 0.05 and p.mount_height == 1.84 and p.azimuth == 1080
+    w = World("urban", "hdl32", n_scans=2, seed=0)
+    assert w.sensor_height == 1.84 and w.times[1] == pytest.approx(0.05)
+    scan = w.render(0)
+    points = scan.points
+    assert 20_000 < len(points) <= 32 * 1080  # nuScenes keyframes hold ~34.7k points
+    elevation = np.degrees(np.arctan2(points[:, 2], np.linalg.norm(points[:, :2], axis=1)))
+    assert elevation.min() > -31.5 and elevation.max() < 11.5
+    # the road near the car lies 1.84 m below the sensor
+    road = (np.linalg.norm(points[:, :2], axis=1) < 8) & (scan.semantic == 40)
+    assert road.sum() > 100 and np.median(points[road, 2]) == pytest.approx(-1.84, abs=0.1)
+
+
 def test_ray_directions_are_unit_and_configurable():
     p = sensor_profile("hdl64", azimuth=128)
     d = p.ray_directions()
     assert d.shape == (64 * 128, 3)
     np.testing.assert_allclose(np.linalg.norm(d, axis=1), 1.0)
     with pytest.raises(ValueError, match="unknown sensor"):
-        sensor_profile("hdl32")
+        sensor_profile("hdl16")
 
 
 def test_full_resolution_hdl64_scan_is_kitti_sized():
