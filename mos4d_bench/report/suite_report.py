@@ -23,11 +23,8 @@ from mos4d_bench.suites import suites_dir
 from mos4d_bench.suites.board import draw_sweep, sweep_keys, to_markdown, with_params
 from mos4d_bench.suites.intervals import SuiteScans, bootstrap_of
 from mos4d_bench.suites.models import shown_path
+from mos4d_bench.suites.spec import DEFAULT_COLUMNS
 from mos4d_bench.viz.plots import grid_bar_chart
-
-REPORT_KEYS = {"title", "paper", "columns", "sweep", "compare", "leaderboard", "order", "claims", "split", "bootstrap",
-               "published", "paired", "chosen_on"}
-DEFAULT_COLUMNS = ["rank", "cell", "iou_final", "iou_online", "precision", "recall", "latency_ms_p50", "hz", "status"]
 
 
 class LeaderboardError(ValueError):
@@ -35,11 +32,9 @@ class LeaderboardError(ValueError):
 
 
 def check_report(suite: dict[str, Any]) -> dict[str, Any]:
+    """The suite's ``[report]`` (its keys checked when it was loaded) with its defaults; raises when it names a
+    published table there is none of."""
     report = dict(suite.get("report") or {})
-    unknown = set(report) - REPORT_KEYS
-    if unknown:
-        raise LeaderboardError(f"{suite['path']}: unknown [report] keys {sorted(unknown)} "
-                               f"(known: {sorted(REPORT_KEYS)})")
     report.setdefault("title", f"{suite['name']} v{suite['version']}")
     report.setdefault("columns", DEFAULT_COLUMNS)
     try:

@@ -60,25 +60,17 @@ import re
 from pathlib import Path
 from typing import Any
 
-from mos4d_bench.datasets.synthetic import SPLITS, cached_root, default_root
+from mos4d_bench.datasets.synthetic import cached_root, default_root
 from mos4d_bench.method import method_class
 from mos4d_bench.suites.identity import cell_fingerprint
-from mos4d_bench.suites.models import ModelError, check_train, substitute
+from mos4d_bench.suites.models import substitute
+from mos4d_bench.suites.schema import SuiteError, parse_suite
+from mos4d_bench.suites.spec import frames_of
 
 try:
     import tomllib
 except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
-
-
-TOP_KEYS = {"name", "version", "description", "include", "dataset", "evaluation", "run", "methods", "path",
-            "train", "report"}
-DATASET_KEYS = {"format", "root", "synthetic", "sequences", "frames", "options", "poses", "split"}
-METHOD_KEYS = {"name", "label", "params", "grid", "optional_params", "role"}
-
-
-class SuiteError(ValueError):
-    """A suite file that cannot be run; the message names the file and the key."""
 
 
 def suites_dir() -> Path:
@@ -129,68 +121,17 @@ def _read(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
 def load_suite(path: str | Path) -> dict[str, Any]:
     """Read a suite (resolving ``include``), check it, and fill in defaults."""
     path = Path(path)
-    suite = check_suite(_read(path), str(path))
-    suite["path"] = str(path.resolve())
-    return suite
+    return parse_suite(_read(path), str(path), path=str(path.resolve())).to_dict()
 
 
 def check_suite(suite: dict[str, Any], where: str = "<suite>") -> dict[str, Any]:
-    """Check a suite given as a dict (the parsed TOML) and fill in defaults, in place."""
-    unknown = set(suite) - TOP_KEYS
-    if unknown:
-        raise SuiteError(f"{where}: unknown keys {sorted(unknown)} (known: {sorted(TOP_KEYS)})")
-    for key in ("name", "version"):
-        if key not in suite:
-            raise SuiteError(f"{where}: missing `{key}`")
-    if not isinstance(suite["version"], int):
-        raise SuiteError(f"{where}: `version` must be an integer, got {suite['version']!r}")
-    dataset = suite.setdefault("dataset", {})
-    if set(dataset) - DATASET_KEYS:
-        raise SuiteError(f"{where}: unknown [dataset] keys {sorted(set(dataset) - DATASET_KEYS)}")
-    if not dataset.get("sequences"):
-        raise SuiteError(f"{where}: [dataset] needs `sequences`")
-    if isinstance(dataset["sequences"], str):  # a split of the synthetic benchmark: "train", "val", "test"
-        if dataset.get("synthetic") is None or dataset["sequences"] not in SPLITS:
-            raise SuiteError(f"{where}: [dataset] sequences = {dataset['sequences']!r} names a split, which only a "
-                             f"synthetic dataset has ({', '.join(SPLITS)}); otherwise list the sequence ids")
-        dataset["split"] = dataset["sequences"]
-        dataset["sequences"] = list(SPLITS[dataset["sequences"]])
-    dataset["sequences"] = [str(s) for s in dataset["sequences"]]
-    frames = dataset.get("frames")
-    if isinstance(frames, dict):
-        dataset["frames"] = frames = {str(k): v for k, v in frames.items()}
-        if set(frames) - set(dataset["sequences"]):
-            extra = sorted(set(frames) - set(dataset["sequences"]))
-            raise SuiteError(f"{where}: [dataset] frames name sequences {extra} that are not in `sequences`")
-    dataset.setdefault("format", "semantickitti")
-    ev = suite.setdefault("evaluation", {})
-    ev.setdefault("min_range", 0.0)
-    ev.setdefault("max_range", float("inf"))
-    run = suite.setdefault("run", {})
-    run.setdefault("seed", 0)
-    run.setdefault("export_predictions", False)
-    methods = suite.get("methods") or []
-    if not methods:
-        raise SuiteError(f"{where}: no [[methods]]")
-    for i, m in enumerate(methods):
-        if "name" not in m or set(m) - METHOD_KEYS:
-            raise SuiteError(f"{where}: methods[{i}] needs `name` and may have only {sorted(METHOD_KEYS)}, "
-                             f"got {sorted(m)}")
-        for key, values in (m.get("grid") or {}).items():
-            if not isinstance(values, list) or not values:
-                raise SuiteError(f"{where}: methods[{i}] grid `{key}` must be a non-empty list")
-    try:
-        check_train(suite, where)
-    except ModelError as exc:
-        raise SuiteError(str(exc)) from None
-    suite.setdefault("path", where)
-    return suite
+    """Check a suite given as a dict (the parsed TOML) and fill in defaults (:mod:`mos4d_bench.suites.schema`)."""
+    return parse_suite(suite, where).to_dict()
 
 
 def sequence_frames(dataset: dict[str, Any], sequence: str) -> Any:
     """A sequence's frame range: the one range for all, or its entry of a per-sequence table."""
-    frames = dataset.get("frames")
-    return frames.get(str(sequence)) if isinstance(frames, dict) else frames
+    return frames_of(dataset.get("frames"), sequence)
 
 
 def _accepted(method: str, names: dict[str, Any]) -> dict[str, Any]:

@@ -54,13 +54,10 @@ from typing import Any
 
 from mos4d_bench.method import method_class
 from mos4d_bench.provenance import file_sha256
+from mos4d_bench.suites.spec import REF
 from mos4d_bench.training import TrainConfig, trainer
 from mos4d_bench.training.ship import shipped_source_sha256
 
-TRAIN_KEYS = {"method", "data", "format", "train", "val", "out", "seed", "epochs", "params", "shipped", "description",
-              "poses"}
-TRAIN_REQUIRED = ("method", "data", "train", "val", "out")
-REF = re.compile(r"\{train\.([A-Za-z0-9_-]+)\}")
 OUT_REF = "{out}"
 
 
@@ -101,26 +98,6 @@ def weights_sha256(path: Path) -> str | None:
 def present(path: Path) -> bool:
     """A weights file, or a model folder holding files."""
     return path.is_file() or (path.is_dir() and any(p.is_file() for p in path.iterdir()))
-
-
-def check_train(suite: dict[str, Any], where: str) -> None:
-    """Check the ``[train.NAME]`` sections and that every ``{train.NAME}`` names one."""
-    sections = suite.get("train") or {}
-    if not isinstance(sections, dict):
-        raise ModelError(f"{where}: `train` must be a table of [train.NAME] sections")
-    for name, section in sections.items():
-        if not isinstance(section, dict):
-            raise ModelError(f"{where}: [train.{name}] must be a table")
-        unknown = set(section) - TRAIN_KEYS
-        if unknown:
-            raise ModelError(f"{where}: [train.{name}] unknown keys {sorted(unknown)} (known: {sorted(TRAIN_KEYS)})")
-        missing = [k for k in TRAIN_REQUIRED if k not in section]
-        if missing:
-            raise ModelError(f"{where}: [train.{name}] needs {missing}")
-    for name in referenced(suite):
-        if name not in sections:
-            raise ModelError(f"{where}: {{train.{name}}} is used but there is no [train.{name}] section "
-                             f"(have: {sorted(sections) or 'none'})")
 
 
 def referenced(suite: dict[str, Any]) -> list[str]:
