@@ -37,8 +37,22 @@ class WeightsNotFoundError(WeightsError, FileNotFoundError):
 
 
 def shipped_names(folder: Path, pattern: str = "*.pt") -> list[str]:
-    """The models shipped in ``folder`` (file or folder names), what ``weights=NAME`` accepts."""
-    return sorted(p.name for p in Path(folder).glob(pattern))
+    """The models shipped in ``folder``, what ``weights=NAME`` accepts: the model zoo's layout is one folder per
+    model, ``FOLDER/NAME/NAME.pt`` (with its card and curves), or ``FOLDER/NAME/`` itself when the model is a
+    folder (a SalsaNext-style release folder); ``pattern`` matches the file, or the folder."""
+    folder = Path(folder)
+    files = [p.name for p in folder.glob(f"*/{pattern}") if p.is_file() and p.stem == p.parent.name]
+    folders = [p.name for p in folder.glob(pattern) if p.is_dir() and not (p / f"{p.name}.pt").is_file()]
+    return sorted(files + folders)
+
+
+def zoo_path(folder: Path, name: str, suffixes: tuple[str, ...] = (".pt",)) -> Path | None:
+    """The model ``name`` (a file name, or its stem) shipped in ``folder``'s zoo, or None."""
+    stem = next((name[:-len(s)] for s in suffixes if name.endswith(s)), name)
+    for candidate in (folder / stem / name, *(folder / stem / f"{stem}{s}" for s in suffixes), folder / name):
+        if candidate.exists():
+            return candidate
+    return None
 
 
 def shipped_weights(name: str | Path, folder: Path, suffixes: tuple[str, ...] = (".pt",)) -> str:
@@ -48,10 +62,8 @@ def shipped_weights(name: str | Path, folder: Path, suffixes: tuple[str, ...] = 
     path = Path(str(name)).expanduser()
     if path.exists() or len(path.parts) != 1:
         return str(name)
-    for candidate in (folder / path.name, *(folder / f"{path.name}{suffix}" for suffix in suffixes)):
-        if candidate.exists():
-            return str(candidate)
-    return str(name)
+    found = zoo_path(Path(folder), path.name, suffixes)
+    return str(found) if found is not None else str(name)
 
 
 # ------------------------------------------------------------------ the restricted reader

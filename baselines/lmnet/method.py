@@ -39,7 +39,7 @@ from mos4d_bench.weights import WeightsError, WeightsNotFoundError, resolve_sett
 
 WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
 # Table I's model (lmnet-urban-long in suites/common/models-synthetic-v2.toml): a plain `lmnet` is its row.
-DEFAULT_WEIGHTS = WEIGHTS_DIR / "lmnet_urban_long.pt"
+DEFAULT_WEIGHTS = WEIGHTS_DIR / "lmnet_urban_long" / "lmnet_urban_long.pt"
 TRAIN_COMMAND = ("mos4d-bench train lmnet --data default --format synthetic --train 00,01,02,03 --val 08 "
                  "--out runs/lmnet --seed 0")
 DEFAULTS: dict[str, Any] = {

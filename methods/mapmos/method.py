@@ -42,7 +42,7 @@ from mos4d_bench.types import StepOutput
 from mos4d_bench.weights import WeightsNotFoundError, resolve_settings, shipped_names, shipped_weights
 
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
-DEFAULT_WEIGHTS = WEIGHTS_DIR / "mapmos_urban.pt"
+DEFAULT_WEIGHTS = WEIGHTS_DIR / "mapmos_urban" / "mapmos_urban.pt"  # the zoo: a folder per model
 TRAIN_HINT = "mos4d-bench train mapmos --data ROOT --out DIR"
 PARTS = ("map_ms", "network_ms", "belief_ms")
 

@@ -34,7 +34,7 @@ from mos4d_bench.weights import WeightsNotFoundError, resolve_settings, shipped_
 
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 # Table I's model (mos4d-urban-long in suites/common/models-synthetic-v2.toml): a plain `mos4d` is its row.
-DEFAULT_WEIGHTS = WEIGHTS_DIR / "mos4d_urban_long.pt"
+DEFAULT_WEIGHTS = WEIGHTS_DIR / "mos4d_urban_long" / "mos4d_urban_long.pt"
 TRAIN_HINT = "mos4d-bench train mos4d --data ROOT --out DIR (see methods/mos4d/weights/README.md)"
 
 

@@ -57,6 +57,7 @@ from mos4d_bench.provenance import file_sha256
 from mos4d_bench.suites.spec import REF
 from mos4d_bench.training import TrainConfig, trainer
 from mos4d_bench.training.ship import shipped_source_sha256
+from mos4d_bench.weights import zoo_path
 
 OUT_REF = "{out}"
 
@@ -149,8 +150,8 @@ def _shipped_path(section: dict[str, Any]) -> Path | None:
             weights_dir = getattr(sys.modules[method_class(section["method"]).__module__], "WEIGHTS_DIR", None)
         except (ValueError, ImportError):
             weights_dir = None
-        if weights_dir is not None:
-            return Path(weights_dir) / path
+        if weights_dir is not None:  # the zoo's DIR/NAME/NAME.pt, or where a file not yet shipped would go
+            return zoo_path(Path(weights_dir), path.name) or Path(weights_dir) / path.stem / path.name
     return path.resolve()
 
 

@@ -1,12 +1,15 @@
 """Ship a training run's weights: ``OUT/best.pt`` and its model card next to a method's weights.
 
-    python -m mos4d_bench.training.ship runs/train/mos4d-park methods/mos4d/weights/mos4d_park.pt --half
+    python -m mos4d_bench.training.ship runs/train/mos4d-park methods/mos4d/weights/mos4d_park/mos4d_park.pt --half
+
+A weights file in a folder of its own (``NAME/NAME.pt``, the model zoo's layout, docs/models.md) gets
+its card ``NAME/model_card.md`` / ``.json`` and curves ``NAME/curves.csv`` / ``.png``; elsewhere the
+card and curves go beside the file (``DEST.md``, ``DEST_curves.csv``).
 
 ``--half`` stores floating-point tensors as float16 (half the size in git; methods load them back
 into their float32 networks). The shipped file is then what a suite's ``shipped`` entry names and
-what tables are computed with, so a fresh clone scores the same cells. The card (``DEST.md`` /
-``.json``) is the run's own card plus a ``shipped`` record (source file, both sha256, dtype), and
-the run's curves are copied as ``DEST_curves.csv`` / ``.png``.
+what tables are computed with, so a fresh clone scores the same cells. The card is the run's own
+card plus a ``shipped`` record (source file, both sha256, dtype).
 
 A semantic model's run (``mos4d-bench train semantic-movable``: ``best.pt`` beside ``arch_cfg.yaml``
 and ``data_cfg.yaml``) ships as a SalsaNext model folder, the layout ``semantic-movable:weights=DEST``
@@ -53,9 +56,17 @@ def is_model_folder_run(run: str | Path) -> bool:
     return all((Path(run) / name).is_file() for name in SEMANTIC_FILES)
 
 
+def in_zoo(dest: Path) -> bool:
+    """True for a weights file in a folder of its own (``DIR/NAME/NAME.pt``, the model zoo's layout)."""
+    return dest.parent.name == dest.stem
+
+
 def card_base(dest: Path) -> Path:
-    """Where a shipped model's card lives (``.md`` / ``.json``): beside a weights file, inside a model folder."""
-    return dest / "model_card" if dest.is_dir() else dest
+    """Where a shipped model's card lives (``.md`` / ``.json``): ``model_card`` in its zoo folder or model
+    folder, else beside the weights file (``DEST.md``)."""
+    if dest.is_dir():
+        return dest / "model_card"
+    return dest.parent / "model_card" if in_zoo(dest) else dest
 
 
 def shipped_source_sha256(dest: str | Path) -> str | None:
@@ -105,7 +116,8 @@ def ship(run: str | Path, dest: str | Path, half: bool = False) -> dict[str, Any
     for suffix in (".csv", ".png"):
         curves = run / f"curves{suffix}"
         if curves.is_file():
-            shutil.copyfile(curves, dest.with_name(f"{dest.stem}_curves{suffix}"))
+            shutil.copyfile(curves, dest.parent / f"curves{suffix}" if in_zoo(dest)
+                            else dest.with_name(f"{dest.stem}_curves{suffix}"))
     return record
 
 

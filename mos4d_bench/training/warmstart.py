@@ -29,8 +29,8 @@ def init_record(path: Path | None, weights_dir: Path) -> dict[str, str] | None:
         return None
     path = Path(path).resolve()
     shown = str(path)
-    if path.parent == weights_dir.resolve():
-        shown = path.name
+    if path.parent == weights_dir.resolve() or path.parent.parent == weights_dir.resolve():
+        shown = path.name  # shipped: flat, or in the zoo's folder of its own
     elif path.is_relative_to(Path.cwd().resolve()):
         shown = path.relative_to(Path.cwd().resolve()).as_posix()
     return {"path": shown, "sha256": file_sha256(path)}

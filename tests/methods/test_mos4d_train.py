@@ -79,8 +79,9 @@ def test_init_starts_from_given_weights(toy_root, tmp_path, monkeypatch):
     assert card["init"]["path"] == str(src.resolve()) and len(card["init"]["sha256"]) == 64  # outside cwd
     monkeypatch.chdir(tmp_path)
     assert init_record(src)["path"] == "src/best.pt"
-    shipped = WEIGHTS_DIR / "mos4d_urban.pt"
-    assert init_record(shipped)["path"] == "mos4d_urban.pt" and resolve_init("mos4d_urban.pt") == shipped.resolve()
+    shipped = WEIGHTS_DIR / "mos4d_urban_long" / "mos4d_urban_long.pt"
+    assert init_record(shipped)["path"] == "mos4d_urban_long.pt"
+    assert resolve_init("mos4d_urban_long.pt") == resolve_init("mos4d_urban_long") == shipped.resolve()
     got, want = weights(tmp_path / "ft"), weights(tmp_path / "src")
     learned = [k for k in want if "running" not in k and "num_batches" not in k]
     assert learned and all(torch.equal(got[k], want[k]) for k in learned)

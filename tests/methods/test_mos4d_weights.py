@@ -181,7 +181,7 @@ def test_shipped_weights_carry_their_validated_settings():
     params, sources = method.params(), method.param_sources()
     keys = ("n_scans", "dt", "voxel_size", "max_range", "prior")
     assert all(sources[k] == "weights" for k in keys)
-    card = json.loads(DEFAULT_WEIGHTS.with_suffix(".json").read_text())
+    card = json.loads((DEFAULT_WEIGHTS.parent / "model_card.json").read_text())
     # the trainer wrote the settings it trained and validated with into the file and its card
     assert read_weights(DEFAULT_WEIGHTS).settings == card["settings"]
     assert {k: params[k] for k in keys} == {k: card["settings"][k] for k in keys}

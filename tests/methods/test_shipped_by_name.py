@@ -34,7 +34,7 @@ def test_a_shipped_name_runs_and_an_unknown_one_lists_the_shipped(tmp_path):
                               "--sequence", "00", "--out", str(tmp_path / "out")])
     assert res.exit_code == 0, res.output
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
-    assert summary["method"]["params"]["weights"].endswith("methods/mos4d/weights/mos4d_urban_long.pt")
+    assert summary["method"]["params"]["weights"].endswith("methods/mos4d/weights/mos4d_urban_long/mos4d_urban_long.pt")
     for spec in ("mos4d:weights=mos4d_urban_longer", "lmnet:weights=lmnet_nope"):
         res = runner.invoke(app, ["run", "--method", spec, "--data", str(root), "--sequence", "00",
                                   "--out", str(tmp_path / "bad")])
