@@ -22,7 +22,6 @@ from mos4d_bench.env import ReplayEnv
 from mos4d_bench.method import make_method
 from mos4d_bench.seeding import seed_everything
 from mos4d_bench.suites import expand_cells, load_suite
-from mos4d_bench.suites.files import sequence_frames
 from mos4d_bench.types import StepOutput
 
 SUITE = Path(__file__).resolve().parents[1] / "suites" / "ci-smoke-v1.toml"
@@ -51,14 +50,14 @@ def final_scores(spec: str, seq, max_range: float) -> dict[int, np.ndarray]:
 
 def main(specs: list[str]) -> None:
     suite = load_suite(SUITE)
-    ds = expand_cells(suite, "/tmp/unused")[0]["dataset"]
+    ds = expand_cells(suite, "/tmp/unused")[0].dataset
     max_range = suite["evaluation"]["max_range"]
     for spec in specs:
         runs = {}
         for threads in (1, 2):
             torch.set_num_threads(threads)
-            runs[threads] = [s for name in ds["sequences"] for s in final_scores(
-                spec, open_sequence(ds["root"], name, format=ds["format"], frames=sequence_frames(ds, name)),
+            runs[threads] = [s for name in ds.sequences for s in final_scores(
+                spec, open_sequence(ds.root, name, format=ds.format, frames=ds.frames_of(name)),
                 max_range).values()]
         one, two = np.concatenate(runs[1]), np.concatenate(runs[2])
         margin = np.abs(two - 0.5)

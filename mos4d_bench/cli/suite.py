@@ -50,7 +50,7 @@ def run_with_progress(suite, out: Path, data: Path | None, jobs: int, logger, lo
         def on_cell(cell, path, done, total):
             progress.total = total
             state = "failed" if path.name == "error.json" else "partial" if path.is_dir() else "ok"
-            progress.describe(f"cells ({cell['id']}: {state})")
+            progress.describe(f"cells ({cell.id}: {state})")
             progress.update(done)
 
         return run_suite(suite, out, data=data, jobs=jobs, on_cell=on_cell, logger=logger, log_runs=log_runs,

@@ -40,13 +40,13 @@ def check(out: str | Path = "leaderboard", suites: list[str] | None = None,
             continue
         committed = Committed.read(table, out / f"{stem}{SCANS_SUFFIX}")
         for cell in expand_cells(suite, out / ".check", resolve=False):
-            row = committed.rows.get(cell["id"])
-            found = verdict(cell, row, committed.counts.get(cell["id"]))
+            row = committed.rows.get(cell.id)
+            found = verdict(cell, row, committed.counts.get(cell.id))
             if found.action == "current":
                 continue
             commit = row.get("commit") if row and isinstance(row.get("commit"), str) else None
             ran = f"; ran at commit {commit}" if commit else ""
             fix = FIXES.get(found.action)
-            problems.append(f"{stem}/{cell['id']}: {found.action} ({found.reason}{ran})"
+            problems.append(f"{stem}/{cell.id}: {found.action} ({found.reason}{ran})"
                             + (f": {fix.format(suite=stem)}" if fix else ""))
     return problems

@@ -32,7 +32,7 @@ from typing import Any
 import pandas as pd
 
 from mos4d_bench.results import read_json
-from mos4d_bench.suites.files import sequence_frames
+from mos4d_bench.suites.spec import frames_of
 
 METRICS = ["iou_final", "iou_online", "precision", "recall"]
 COUNTS = ["tp", "fp", "fn", "n_scans"]
@@ -143,7 +143,7 @@ def data_sha256(root: str | Path, sequences: list[str], frames: Any = None) -> s
     digest = hashlib.sha256()
     for seq in sequences:
         folder = Path(root) / "sequences" / seq
-        span = sequence_frames({"frames": frames}, seq)
+        span = frames_of(frames, seq)
         for sub in ("velodyne", "labels"):
             for path in sorted((folder / sub).glob("*")):
                 if span is None or span[0] <= int(path.stem) < span[1]:

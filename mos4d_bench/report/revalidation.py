@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 import tempfile
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -44,18 +44,19 @@ def _restore_suite(suite: dict[str, Any], runs: Path, committed: Committed, data
     (fingerprint, figures) as revalidated, other finished rows with the fingerprint they ran under (stale)."""
     restore_partial(suite, runs, committed.table.parent, data)  # partial cells stay partial, none of it lost
     for cell in expand_cells(suite, runs, data, resolve=False):
-        row = committed.rows.get(cell["id"])
+        row = committed.rows.get(cell.id)
         if row is None:
             continue
-        finished = row.get("status") in ("ok", "stale") and cell["id"] in committed.counts
-        if cell["id"] in updates:
-            fingerprint, figures = updates[cell["id"]]
-            write_restored({**cell, "fingerprint": fingerprint}, committed, figures)
+        finished = row.get("status") in ("ok", "stale") and cell.id in committed.counts
+        if cell.id in updates:
+            fingerprint, figures = updates[cell.id]
+            write_restored(replace(cell, fingerprint=fingerprint), committed, figures)
         elif finished:
-            now = verdict(cell, row, committed.counts.get(cell["id"])).action == "current"
-            write_restored(cell if now else {**cell, "fingerprint": ran_fingerprint(row)}, committed)
+            now = verdict(cell, row, committed.counts.get(cell.id)).action == "current"
+            write_restored(cell if now else replace(cell, fingerprint=ran_fingerprint(row)), committed)
         elif row.get("status") == "failed":
-            write_json(Path(cell["dir"]) / "error.json", {"status": "failed", "error": row.get("error"), "cell": cell})
+            write_json(cell.folder / "error.json", {"status": "failed", "error": row.get("error"),
+                                                    "cell": cell.to_dict()})
 
 
 def revalidate(suites: list[str] | None = None, out: str | Path = "leaderboard", work: str | Path = "runs/revalidate",
@@ -74,30 +75,30 @@ def revalidate(suites: list[str] | None = None, out: str | Path = "leaderboard",
     for stem, suite in chosen.items():
         committed = Committed.read(out / f"{stem}.csv", out / f"{stem}{SCANS_SUFFIX}")
         todo = [c for c in expand_cells(suite, work / stem, data, resolve=False)
-                if verdict(c, committed.rows.get(c["id"]), committed.counts.get(c["id"])).action == "revalidate"]
+                if verdict(c, committed.rows.get(c.id), committed.counts.get(c.id)).action == "revalidate"]
         if not todo:
             continue
-        by_id = {c["id"]: c for c in expand_cells(suite, work / stem, data)}  # builds a synthetic world if needed
+        by_id = {c.id: c for c in expand_cells(suite, work / stem, data)}  # builds a synthetic world if needed
         for listed in todo:
-            cell = by_id[listed["id"]]
+            cell = by_id[listed.id]
             try:
-                outcome = revalidate_cell(cell, committed.counts[cell["id"]], work / stem)
+                outcome = revalidate_cell(cell, committed.counts[cell.id], work / stem)
             except Exception as exc:  # a probe that cannot run tells nothing: the cell needs its full run
-                outcome = Outcome(False, 0, 0, len(committed.counts[cell["id"]]), 0, 0.0,
+                outcome = Outcome(False, 0, 0, len(committed.counts[cell.id]), 0, 0.0,
                                   f"the probe failed: {type(exc).__name__}: {exc}")
-            record = outcome.record(cell["fingerprint"]["code"], commit)
-            figures = {**committed.figures(cell["id"]), "revalidation": json.dumps(record, sort_keys=True)}
-            name = f"{stem}/{cell['id']}"
+            record = outcome.record(cell.fingerprint["code"], commit)
+            figures = {**committed.figures(cell.id), "revalidation": json.dumps(record, sort_keys=True)}
+            name = f"{stem}/{cell.id}"
             result.steps, result.scans, result.cpu_s = (result.steps + outcome.steps, result.scans + outcome.of,
                                                         result.cpu_s + outcome.cpu_s)
             if outcome.ok:
                 figures.update(outcome.pose_columns or {})
-                updates.setdefault(stem, {})[cell["id"]] = (cell["fingerprint"], figures)
+                updates.setdefault(stem, {})[cell.id] = (cell.fingerprint, figures)
                 result.current.append(name)
                 echo(f"{name}: revalidated on {outcome.scans} of {outcome.of} scans ({outcome.online_scans} online), "
                      f"{outcome.steps} steps: identical counts")
             else:
-                updates.setdefault(stem, {})[cell["id"]] = (ran_fingerprint(committed.rows[cell["id"]]), figures)
+                updates.setdefault(stem, {})[cell.id] = (ran_fingerprint(committed.rows[cell.id]), figures)
                 result.differ.append(name)
                 echo(f"{name}: differs, needs a full run ({outcome.first_difference}): "
                      f"mos4d-bench leaderboard --only-stale --suites {stem}")

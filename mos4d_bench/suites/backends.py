@@ -34,8 +34,9 @@ from pathlib import Path
 from typing import Any
 
 from mos4d_bench.results import write_json
+from mos4d_bench.suites.spec import Cell
 
-OnDone = Callable[[dict[str, Any], Path], None]
+OnDone = Callable[[Cell, Path], None]
 
 
 @dataclass(frozen=True)
@@ -44,11 +45,11 @@ class CellOps:
 
     run_cell: Callable[..., Path]
     run_sequence: Callable[..., dict[str, Any]]
-    finish_cell: Callable[[dict[str, Any]], Path]
+    finish_cell: Callable[[Cell], Path]
     record_failure: Callable[..., Path]
-    missing_models: Callable[[dict[str, Any]], list[str]]
-    sequence_finished: Callable[[dict[str, Any], str], bool]
-    sequence_dir: Callable[[dict[str, Any], str], Path]
+    missing_models: Callable[[Cell], list[str]]
+    sequence_finished: Callable[[Cell, str], bool]
+    sequence_dir: Callable[[Cell, str], Path]
 BACKENDS = ("local", "ray")
 RAY_HINT = 'the ray backend needs Ray: pip install "mos4d-bench[ray]"  (or: pip install "ray>=2.9")'
 
@@ -64,7 +65,7 @@ class LocalBackend:
         self.jobs = max(1, int(jobs))
         self.logger = logger
 
-    def run(self, cells: list[dict[str, Any]], force: bool, on_done: OnDone, ops: CellOps,
+    def run(self, cells: list[Cell], force: bool, on_done: OnDone, ops: CellOps,
             sequences: list[str] | None = None) -> None:
         if self.jobs <= 1:
             for cell in cells:
@@ -74,7 +75,7 @@ class LocalBackend:
         with ProcessPoolExecutor(max_workers=self.jobs, mp_context=multiprocessing.get_context("spawn"),
                                  initializer=_limit_threads, initargs=(threads,)) as pool:
 
-            def submit(cell: dict[str, Any], name: str) -> Any:  # the output folder is this machine's
+            def submit(cell: Cell, name: str) -> Any:  # the output folder is this machine's
                 return pool.submit(sequence_task, ops.run_sequence, cell, name, force, True)
 
             def next_done(pending: dict[Any, Any]) -> tuple[Any, dict[str, Any]]:
@@ -98,7 +99,7 @@ def _read_tree(folder: Path) -> dict[str, bytes]:
     return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
-def sequence_task(run_sequence: Callable[..., Any], cell: dict[str, Any], name: str, force: bool,
+def sequence_task(run_sequence: Callable[..., Any], cell: Cell, name: str, force: bool,
                   shared_fs: bool) -> dict[str, Any]:
     """One sequence of one cell, on whichever node Ray picked; never raises.
 
@@ -150,14 +151,14 @@ class RayBackend:
                 raise BackendError(f"no Ray cluster at {self.address!r}: {exc}") from None
         return ray
 
-    def run(self, cells: list[dict[str, Any]], force: bool, on_done: OnDone, ops: CellOps,
+    def run(self, cells: list[Cell], force: bool, on_done: OnDone, ops: CellOps,
             sequences: list[str] | None = None) -> None:
         if not cells:
             return
         ray = self._ray()
         task = ray.remote(num_cpus=self.task_cpus)(sequence_task)
 
-        def submit(cell: dict[str, Any], name: str) -> Any:
+        def submit(cell: Cell, name: str) -> Any:
             return task.remote(ops.run_sequence, cell, name, force, self.shared_fs)
 
         def next_done(pending: dict[Any, Any]) -> tuple[Any, dict[str, Any]]:
@@ -170,8 +171,8 @@ class RayBackend:
         run_sequences(cells, force, on_done, ops, submit, next_done, self.shared_fs, sequences)
 
 
-def run_sequences(cells: list[dict[str, Any]], force: bool, on_done: OnDone, ops: CellOps,
-                  submit: Callable[[dict[str, Any], str], Any],
+def run_sequences(cells: list[Cell], force: bool, on_done: OnDone, ops: CellOps,
+                  submit: Callable[[Cell, str], Any],
                   next_done: Callable[[dict[Any, Any]], tuple[Any, dict[str, Any]]], shared_fs: bool,
                   sequences: list[str] | None = None) -> None:
     """Every unfinished sequence of every cell as one task; a cell is summed once its sequences are in.
@@ -185,16 +186,16 @@ def run_sequences(cells: list[dict[str, Any]], force: bool, on_done: OnDone, ops
     A cell whose models are missing fails here, without a round trip; a failed sequence fails
     its cell (the first error is kept) and the other sequences still run.
     """
-    pending: dict[Any, tuple[dict[str, Any], str]] = {}
+    pending: dict[Any, tuple[Cell, str]] = {}
     waiting: dict[str, set[str]] = {}
     errors: dict[str, tuple[str, str]] = {}
 
-    def finish(cell: dict[str, Any]) -> None:
-        if cell["id"] not in errors and not all(ops.sequence_finished(cell, n) for n in cell["dataset"]["sequences"]):
-            on_done(cell, Path(cell["dir"]))  # partial: sequences outside the selection are still to run
+    def finish(cell: Cell) -> None:
+        if cell.id not in errors and not all(ops.sequence_finished(cell, n) for n in cell.sequences):
+            on_done(cell, cell.folder)  # partial: sequences outside the selection are still to run
             return
-        if cell["id"] in errors:
-            path = ops.record_failure(cell, *errors[cell["id"]])
+        if cell.id in errors:
+            path = ops.record_failure(cell, *errors[cell.id])
         else:
             try:
                 path = ops.finish_cell(cell)
@@ -205,12 +206,12 @@ def run_sequences(cells: list[dict[str, Any]], force: bool, on_done: OnDone, ops
     for cell in cells:
         missing = ops.missing_models(cell)
         if missing:
-            errors[cell["id"]] = ("FileNotFoundError: " + "; ".join(missing), "")
+            errors[cell.id] = ("FileNotFoundError: " + "; ".join(missing), "")
             finish(cell)
             continue
-        names = [n for n in cell["dataset"]["sequences"] if (force or not ops.sequence_finished(cell, n))
+        names = [n for n in cell.sequences if (force or not ops.sequence_finished(cell, n))
                  and (sequences is None or n in sequences)]
-        waiting[cell["id"]] = set(names)
+        waiting[cell.id] = set(names)
         for name in names:
             pending[submit(cell, name)] = (cell, name)
         if not names:
@@ -219,11 +220,11 @@ def run_sequences(cells: list[dict[str, Any]], force: bool, on_done: OnDone, ops
         handle, result = next_done(pending)
         cell, name = pending.pop(handle)
         if "error" in result:
-            errors.setdefault(cell["id"], (result["error"], result.get("traceback", "")))
+            errors.setdefault(cell.id, (result["error"], result.get("traceback", "")))
         elif not shared_fs:
             _write_sequence(ops.sequence_dir(cell, name), result["files"])
-        waiting[cell["id"]].discard(name)
-        if not waiting[cell["id"]]:
+        waiting[cell.id].discard(name)
+        if not waiting[cell.id]:
             finish(cell)
 
 

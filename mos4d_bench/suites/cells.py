@@ -1,6 +1,6 @@
 """A suite's cells, each run in isolation: its sequences, then the sums over them.
 
-:func:`run_cell` is a pure function of a cell config (a plain dict from
+:func:`run_cell` is a pure function of a :class:`~mos4d_bench.suites.spec.Cell` (from
 :func:`~mos4d_bench.suites.files.expand_cells`) returning the path it wrote, so any executor
 can run cells. A cell is its sequences (:func:`run_sequence`, each written to
 ``CELL/seq_XX/``) followed by :func:`finish_cell` (the sums over them), so a backend may
@@ -25,10 +25,11 @@ from mos4d_bench.provenance import git_commit, provenance
 from mos4d_bench.results import aggregate, read_json, write_json
 from mos4d_bench.runner import run
 from mos4d_bench.scoring.submission import write_submission_zip
-from mos4d_bench.suites.files import sequence_frames, slug
+from mos4d_bench.suites.files import slug
 from mos4d_bench.suites.identity import cell_state, method_params, same_config
 from mos4d_bench.suites.models import missing_models, shown_path
 from mos4d_bench.suites.restore import RESTORED_COUNTS
+from mos4d_bench.suites.spec import Cell
 
 PARTIAL = "partial"  # a cell some of whose sequences finished: no figures until all have (never ranked nor judged)
 
@@ -41,32 +42,32 @@ def started_commit() -> str:
     return git_commit()
 
 
-def cell_finished(cell: dict[str, Any]) -> bool:
+def cell_finished(cell: Cell) -> bool:
     """True when the cell's summary exists and was made from this very config and code (resume skips it)."""
     return cell_state(cell)[0] == "ok"
 
 
-def sequence_dir(cell: dict[str, Any], name: str) -> Path:
-    return Path(cell["dir"]) / f"seq_{slug(name)}"
+def sequence_dir(cell: Cell, name: str) -> Path:
+    return cell.folder / f"seq_{slug(name)}"
 
 
-def sequence_finished(cell: dict[str, Any], name: str) -> bool:
+def sequence_finished(cell: Cell, name: str) -> bool:
     """True when the sequence's summary exists and was made from this very cell config."""
     path = sequence_dir(cell, name) / "summary.json"
     try:
-        return path.is_file() and same_config(read_json(path).get("cell", {}), cell)
+        return path.is_file() and same_config(read_json(path).get("cell", {}), cell.to_dict())
     except (OSError, ValueError):
         return False
 
 
-def check_models(cell: dict[str, Any]) -> None:
+def check_models(cell: Cell) -> None:
     """Fail early, naming the training command, when a model the cell uses has no weights."""
     missing = missing_models(cell)
     if missing:
         raise FileNotFoundError("; ".join(missing))
 
 
-def run_sequence(cell: dict[str, Any], name: str, method: Any = None, logger: Any = None, force: bool = False,
+def run_sequence(cell: Cell, name: str, method: Any = None, logger: Any = None, force: bool = False,
                  seq_dir: Path | None = None) -> dict[str, Any]:
     """Run one sequence of a cell (or reuse its finished summary); raises when it fails.
 
@@ -80,34 +81,34 @@ def run_sequence(cell: dict[str, Any], name: str, method: Any = None, logger: An
             return read_json(sequence_dir(cell, name) / "summary.json")
         seq_dir = sequence_dir(cell, name)
     check_models(cell)
-    ds, ev = cell["dataset"], cell["evaluation"]
-    max_range = float("inf") if ev.get("max_range") is None else ev["max_range"]
-    method = method if method is not None else make_method(cell["method"], **method_params(cell))
-    seq = open_sequence(ds["root"], name, format=ds["format"], frames=sequence_frames(ds, name),
-                        poses=ds.get("poses") or "file", **ds.get("options", {}))
-    run_logger = logger.for_run(f"{cell['id']}/{name}") if logger is not None else None
-    summary = run(method, seq, out=seq_dir, min_range=ev["min_range"], max_range=max_range,
-                  export_predictions=cell["export_predictions"], logger=run_logger, seed=cell["seed"])
-    summary.update(level="sequence", cell=cell)
+    ds, ev = cell.dataset, cell.evaluation
+    max_range = float("inf") if ev.max_range is None else ev.max_range
+    method = method if method is not None else make_method(cell.method, **method_params(cell))
+    seq = open_sequence(ds.root, name, format=ds.format, frames=ds.frames_of(name), poses=ds.poses or "file",
+                        **ds.options)
+    run_logger = logger.for_run(f"{cell.id}/{name}") if logger is not None else None
+    summary = run(method, seq, out=seq_dir, min_range=ev.min_range, max_range=max_range,
+                  export_predictions=cell.export_predictions, logger=run_logger, seed=cell.seed)
+    summary.update(level="sequence", cell=cell.to_dict())
     write_json(Path(seq_dir) / "summary.json", summary)
     return summary
 
 
-def finish_cell(cell: dict[str, Any]) -> Path:
+def finish_cell(cell: Cell) -> Path:
     """Sum the cell's finished sequences into ``CELL/summary.json`` (and its submission zip); raises on failure."""
-    cell_dir = Path(cell["dir"])
-    names = cell["dataset"]["sequences"]
+    cell_dir = cell.folder
+    names = cell.sequences
     unfinished = [n for n in names if not sequence_finished(cell, n)]
     if unfinished:
-        raise RuntimeError(f"sequences {unfinished} of cell {cell['id']} have no summary")
+        raise RuntimeError(f"sequences {unfinished} of cell {cell.id} have no summary")
     summaries = [read_json(sequence_dir(cell, n) / "summary.json") for n in names]
     total = aggregate(summaries, [sequence_dir(cell, n) / "per_scan.csv" for n in names])
-    total.update(level="cell", status="ok", cell=cell,
-                 provenance={**provenance(cell["seed"]), "git_commit": started_commit()},
-                 suite=cell["suite"], seed=cell["seed"])
-    if cell.get("submission_zip") and cell.get("export_predictions"):
+    total.update(level="cell", status="ok", cell=cell.to_dict(),
+                 provenance={**provenance(cell.seed), "git_commit": started_commit()},
+                 suite=cell.suite, seed=cell.seed)
+    if cell.submission_zip and cell.export_predictions:
         folders = {n: sequence_dir(cell, n) / "predictions" for n in names}
-        description = {"method": cell.get("method"), "params": cell.get("params"), "suite": cell.get("suite"),
+        description = {"method": cell.method, "params": cell.params, "suite": cell.suite,
                        "git_commit": started_commit()}
         total["submission_zip"] = str(write_submission_zip(cell_dir, folders, description))
     write_json(cell_dir / "summary.json", total)
@@ -116,7 +117,7 @@ def finish_cell(cell: dict[str, Any]) -> Path:
     return cell_dir / "summary.json"
 
 
-def run_cell(cell: dict[str, Any], logger: Any = None, force: bool = False,
+def run_cell(cell: Cell, logger: Any = None, force: bool = False,
              sequences: list[str] | None = None) -> Path:
     """Run one cell; returns its ``summary.json``, or its ``error.json`` when it failed, or its folder when
     ``sequences`` (only these of its sequences) left others to run: the cell is partial.
@@ -128,26 +129,26 @@ def run_cell(cell: dict[str, Any], logger: Any = None, force: bool = False,
     from mos4d_bench.method import make_method
 
     if cell_finished(cell) and not force:
-        return Path(cell["dir"]) / "summary.json"
+        return cell.folder / "summary.json"
     started_commit()
     try:
         check_models(cell)
-        method = make_method(cell["method"], **method_params(cell))
-        for name in cell["dataset"]["sequences"]:
+        method = make_method(cell.method, **method_params(cell))
+        for name in cell.sequences:
             if sequences is None or name in sequences:
                 run_sequence(cell, name, method=method, logger=logger, force=force)
-        if not all(sequence_finished(cell, n) for n in cell["dataset"]["sequences"]):
-            return Path(cell["dir"])
+        if not all(sequence_finished(cell, n) for n in cell.sequences):
+            return cell.folder
         return finish_cell(cell)
     except Exception as exc:  # a failed cell is recorded, never fatal to the suite
         return record_failure(cell, exc, traceback.format_exc())
 
 
-def record_failure(cell: dict[str, Any], exc: BaseException | str, tb: str) -> Path:
+def record_failure(cell: Cell, exc: BaseException | str, tb: str) -> Path:
     """``CELL/error.json``; ``exc`` is an exception or its ``"Type: message"`` text (from another machine)."""
-    path = Path(cell["dir"]) / "error.json"
+    path = cell.folder / "error.json"
     error = exc if isinstance(exc, str) else f"{type(exc).__name__}: {exc}"
-    write_json(path, {"status": "failed", "error": error, "traceback": tb, "cell": cell,
+    write_json(path, {"status": "failed", "error": error, "traceback": tb, "cell": cell.to_dict(),
                       "date": datetime.now(timezone.utc).isoformat(timespec="seconds")})
     return path
 
@@ -204,12 +205,11 @@ def shown_params(value: Any) -> Any:
     return shown_path(value) if isinstance(value, str) and value.startswith("/") else value
 
 
-def cell_row(cell: dict[str, Any]) -> dict[str, Any]:
+def cell_row(cell: Cell) -> dict[str, Any]:
     """The cell's leaderboard row, from its summary or its error record."""
-    base = {"cell": cell["id"], "method": cell["method"], "params": json.dumps(shown_params(cell["params"]),
-                                                                               sort_keys=True),
-            "role": cell.get("role"), "fingerprint": (cell.get("fingerprint") or {}).get("sha256")}
-    cell_dir = Path(cell["dir"])
+    base = {"cell": cell.id, "method": cell.method, "params": json.dumps(shown_params(cell.params), sort_keys=True),
+            "role": cell.role, "fingerprint": cell.fingerprint.get("sha256")}
+    cell_dir = cell.folder
     state, s = cell_state(cell)
     if s is not None and s.get("restored"):  # taken back from a committed table (mos4d_bench.suites.restore)
         figures = s["restored"]["figures"]
@@ -237,7 +237,7 @@ def cell_row(cell: dict[str, Any]) -> dict[str, Any]:
                 "error": error, "commit": commit[:10],
                 **ran_identity((s.get("cell") or {}).get("fingerprint") or {})}
     try:
-        cls = method_class(cell["method"])
+        cls = method_class(cell.method)
         oracle, imported = bool(getattr(cls, "oracle", False)), bool(getattr(cls, "imported", False))
     except Exception:  # the method does not even import here: its row still shows, failed
         oracle = imported = False
@@ -245,7 +245,7 @@ def cell_row(cell: dict[str, Any]) -> dict[str, Any]:
     if missing:  # a declared state, not a failure: the row names the command that makes its weights
         return {**base, "oracle": oracle, "imported": imported, "status": "needs training", "error": "; ".join(missing)}
     if state != "failed":  # e.g. another process's part of the suite (--cells), or interrupted: nothing failed
-        names = cell["dataset"]["sequences"]
+        names = cell.sequences
         done = sum(sequence_finished(cell, n) for n in names)
         status = f"{PARTIAL} {done}/{len(names)} sequences" if done else "not run"
         return {**base, "oracle": oracle, "imported": imported, "status": status, "error": None}

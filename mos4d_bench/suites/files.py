@@ -65,7 +65,7 @@ from mos4d_bench.method import method_class
 from mos4d_bench.suites.identity import cell_fingerprint
 from mos4d_bench.suites.models import substitute
 from mos4d_bench.suites.schema import SuiteError, parse_suite
-from mos4d_bench.suites.spec import frames_of
+from mos4d_bench.suites.spec import Cell, CellData, Evaluation
 
 try:
     import tomllib
@@ -129,11 +129,6 @@ def check_suite(suite: dict[str, Any], where: str = "<suite>") -> dict[str, Any]
     return parse_suite(suite, where).to_dict()
 
 
-def sequence_frames(dataset: dict[str, Any], sequence: str) -> Any:
-    """A sequence's frame range: the one range for all, or its entry of a per-sequence table."""
-    return frames_of(dataset.get("frames"), sequence)
-
-
 def _accepted(method: str, names: dict[str, Any]) -> dict[str, Any]:
     """The optional parameters a method's constructor takes (all of them if it takes ``**kwargs``)."""
     try:
@@ -164,21 +159,18 @@ def slug(text: str) -> str:
 
 
 def expand_cells(suite: dict[str, Any], out: str | Path, data: str | Path | None = None,
-                 resolve: bool = True) -> list[dict[str, Any]]:
-    """One cell config per method and grid combination (plain, picklable, JSON-ready dicts).
+                 resolve: bool = True) -> list[Cell]:
+    """One :class:`~mos4d_bench.suites.spec.Cell` per method and grid combination (and pose source).
 
     ``resolve=False`` builds no synthetic world (its root is where the cache would hold it):
     enough to know the cells, their folders and fingerprints, as ``leaderboard --check`` and
     ``--gather-only`` do.
     """
     out = Path(out).resolve()
-    root = resolve_root(suite["dataset"], data, build=resolve)
-    dataset = {k: suite["dataset"].get(k) for k in ("format", "sequences", "frames")}
-    dataset["root"] = root
-    dataset["options"] = suite["dataset"].get("options") or {}
+    ds, ev, run = suite["dataset"], suite["evaluation"], suite["run"]
+    root = resolve_root(ds, data, build=resolve)
     # The pose source: absent (the format's own, and configs as before), one source, or a list (an axis).
-    pose_axis = suite["dataset"].get("poses")
-    pose_axis = pose_axis if isinstance(pose_axis, list) else [pose_axis]
+    pose_axis = ds.get("poses") if isinstance(ds.get("poses"), list) else [ds.get("poses")]
     cells, seen = [], set()
     for m, poses in itertools.product(suite["methods"], pose_axis):
         grid = m.get("grid") or {}
@@ -193,26 +185,21 @@ def expand_cells(suite: dict[str, Any], out: str | Path, data: str | Path | None
             if cid in seen:
                 raise SuiteError(f"{suite['path']}: two cells named {cid!r}; give one of the methods a `label`")
             seen.add(cid)
-            cell = {
-                "id": cid, "dir": str(out / cid), "method": m["name"], "params": params,
-                "dataset": {**copy.deepcopy(dataset), **({"poses": poses} if poses is not None else {})},
-                "evaluation": dict(suite["evaluation"]),
-                "seed": suite["run"]["seed"], "export_predictions": bool(suite["run"]["export_predictions"]),
-                "suite": {"name": suite["name"], "version": suite["version"]},
-            }
-            # Keys only cells that need them carry, so existing cells keep their configs (and resume).
-            if m.get("role"):
-                cell["role"] = m["role"]
-            if used:
-                cell["models"] = {name: status.record() for name, status in used.items()}
-            if suite["run"].get("submission_zip"):
-                cell["submission_zip"] = True
-            cell["fingerprint"] = cell_fingerprint(m["name"], dataset["format"], params)
-            cells.append(cell)
+            data_spec = CellData(format=ds.get("format"), sequences=copy.deepcopy(ds.get("sequences")),
+                                 frames=copy.deepcopy(ds.get("frames")), root=root,
+                                 options=copy.deepcopy(ds.get("options") or {}), poses=poses)
+            cells.append(Cell(
+                id=cid, dir=str(out / cid), method=m["name"], params=params, dataset=data_spec,
+                evaluation=Evaluation(ev["min_range"], ev["max_range"], tuple(ev)), seed=run["seed"],
+                export_predictions=bool(run["export_predictions"]), suite_name=suite["name"],
+                suite_version=suite["version"], role=m.get("role") or None,
+                models={name: status.record() for name, status in used.items()},
+                submission_zip=bool(run.get("submission_zip")),
+                fingerprint=cell_fingerprint(m["name"], ds.get("format"), params)))
     return cells
 
 
-def choose_cells(cells: list[dict[str, Any]], patterns: list[str] | None) -> list[dict[str, Any]]:
+def choose_cells(cells: list[Cell], patterns: list[str] | None) -> list[Cell]:
     """The cells whose id matches one of ``patterns`` (shell-style, e.g. ``mos4d*``); all when None.
 
     A pattern that matches no cell is an error naming the cells there are, so a typo does not
@@ -221,14 +208,14 @@ def choose_cells(cells: list[dict[str, Any]], patterns: list[str] | None) -> lis
     if not patterns:
         return cells
     for pattern in patterns:
-        if not any(fnmatch.fnmatchcase(c["id"], pattern) for c in cells):
-            raise SuiteError(f"--cells {pattern!r} matches no cell (cells: {', '.join(c['id'] for c in cells)})")
-    return [c for c in cells if any(fnmatch.fnmatchcase(c["id"], p) for p in patterns)]
+        if not any(fnmatch.fnmatchcase(c.id, pattern) for c in cells):
+            raise SuiteError(f"--cells {pattern!r} matches no cell (cells: {', '.join(c.id for c in cells)})")
+    return [c for c in cells if any(fnmatch.fnmatchcase(c.id, p) for p in patterns)]
 
 
-def models_of(cells: list[dict[str, Any]]) -> list[str]:
+def models_of(cells: list[Cell]) -> list[str]:
     """The ``[train]`` models the cells use, in order of first use."""
-    return list(dict.fromkeys(name for c in cells for name in c.get("models") or {}))
+    return list(dict.fromkeys(name for c in cells for name in c.models))
 
 
 def chosen_models(suite: dict[str, Any], out: str | Path, data: str | Path | None,

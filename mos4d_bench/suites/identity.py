@@ -23,6 +23,7 @@ from mos4d_bench.fingerprint import code_fingerprint
 from mos4d_bench.method import available_methods
 from mos4d_bench.provenance import file_sha256
 from mos4d_bench.results import read_json, to_jsonable
+from mos4d_bench.suites.spec import Cell
 
 HARNESS = "mos4d_bench.runner"  # the env, scorer and loop every cell runs through
 IGNORED = ("dir", "role")  # where a cell's folder lives and its part in the claims do not change its numbers
@@ -76,45 +77,46 @@ def cell_fingerprint(method: str, format: str, params: dict[str, Any]) -> dict[s
     return {"sha256": digest[:16], "code": code[:16], "weights": weights, **({"folders": folders} if folders else {})}
 
 
-def method_params(cell: dict[str, Any]) -> dict[str, Any]:
+def method_params(cell: Cell) -> dict[str, Any]:
     """A cell's parameters as its method receives them: a memo folder gets a subfolder per code fingerprint.
 
     The method keys its memo by weights, window and sequence, not by its own code, so without
     this a re-run after a change to the engine or the network would be served the outputs the
     old code computed and record them under the new code's fingerprint.
     """
-    params = dict(cell["params"])
-    code = (cell.get("fingerprint") or {}).get("code")
+    params = dict(cell.params)
+    code = cell.fingerprint.get("code")
     for key in MEMOS:
         if params.get(key) and code:
             params[key] = str(Path(params[key]) / f"code-{code}")
     return params
 
 
-def _key(cell: dict[str, Any], ignore: tuple[str, ...]) -> str:
-    text = json.dumps(to_jsonable({k: v for k, v in cell.items() if k not in ignore}), sort_keys=True)
-    if cell.get("dir"):  # paths made from the suite's `{out}` move with it
-        text = text.replace(json.dumps(str(Path(cell["dir"]).parent))[1:-1], "{out}")
+def _key(config: dict[str, Any], ignore: tuple[str, ...]) -> str:
+    text = json.dumps(to_jsonable({k: v for k, v in config.items() if k not in ignore}), sort_keys=True)
+    if config.get("dir"):  # paths made from the suite's `{out}` move with it
+        text = text.replace(json.dumps(str(Path(config["dir"]).parent))[1:-1], "{out}")
     return text
 
 
 def same_config(a: dict[str, Any], b: dict[str, Any], ignore: tuple[str, ...] = IGNORED) -> bool:
-    """Same cell config, wherever its folder lives now (a moved output folder still resumes)."""
+    """Same cell config (:meth:`~mos4d_bench.suites.spec.Cell.to_dict`, or one read back from a record),
+    wherever its folder lives now (a moved output folder still resumes)."""
     return _key(a, ignore) == _key(b, ignore)
 
 
-def cell_state(cell: dict[str, Any]) -> tuple[str, dict[str, Any] | None]:
+def cell_state(cell: Cell) -> tuple[str, dict[str, Any] | None]:
     """(``ok`` | ``stale`` | ``failed`` | ``not run``, the summary when there is one)."""
-    folder = Path(cell["dir"])
+    folder = cell.folder
     try:
         summary = read_json(folder / "summary.json") if (folder / "summary.json").is_file() else None
     except (OSError, ValueError):
         summary = None
     if summary is not None and summary.get("status") == "ok":
-        ran = summary.get("cell", {})
-        if same_config(ran, cell):
+        ran, config = summary.get("cell", {}), cell.to_dict()
+        if same_config(ran, config):
             return "ok", summary
-        if same_config(ran, cell, IGNORED + ("fingerprint", "models")):
+        if same_config(ran, config, IGNORED + ("fingerprint", "models")):
             return "stale", summary
     if (folder / "error.json").is_file():
         return "failed", None

@@ -19,6 +19,7 @@ import pandas as pd
 from mos4d_bench.scoring.bootstrap import Bootstrap, interval, paired_difference, resample_weights
 from mos4d_bench.suites.files import slug
 from mos4d_bench.suites.restore import RESTORED_COUNTS
+from mos4d_bench.suites.spec import Cell
 
 
 def bootstrap_of(suite: dict[str, Any]) -> Bootstrap:
@@ -127,12 +128,12 @@ def read_scans(suite: dict[str, Any], path: str | Path) -> SuiteScans:
     return scans
 
 
-def suite_scans(suite: dict[str, Any], cells: list[dict[str, Any]], ok: set[str]) -> SuiteScans:
+def suite_scans(suite: dict[str, Any], cells: list[Cell], ok: set[str]) -> SuiteScans:
     """The per-scan counts of the suite's cells whose ids are in ``ok``."""
     scans = SuiteScans(list(suite["dataset"]["sequences"]), bootstrap_of(suite))
     for cell in cells:
-        if cell["id"] in ok:
-            scans.add(cell["id"], cell["dir"])
+        if cell.id in ok:
+            scans.add(cell.id, cell.dir)
     return scans
 
 

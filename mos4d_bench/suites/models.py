@@ -36,7 +36,7 @@ first found of:
    runs with ``--train-missing`` (:func:`train_missing`), which runs it first (resuming).
 
 ``{out}`` becomes the suite's output folder (e.g. a cache shared by the cells of a sweep).
-Every cell that uses a model records it under ``cell["models"]`` (weights, source, sha256 and
+Every cell that uses a model records it in its ``models`` (weights, source, sha256 and
 the command), so a cell is run again when its weights change.
 """
 
@@ -54,7 +54,7 @@ from typing import Any
 
 from mos4d_bench.method import method_class
 from mos4d_bench.provenance import file_sha256
-from mos4d_bench.suites.spec import REF
+from mos4d_bench.suites.spec import REF, Cell
 from mos4d_bench.training import TrainConfig, trainer
 from mos4d_bench.training.ship import shipped_source_sha256
 from mos4d_bench.weights import zoo_path
@@ -204,11 +204,11 @@ def substitute(value: Any, suite: dict[str, Any], out: Path, used: dict[str, Mod
     return REF.sub(weights, value).replace(OUT_REF, str(out))
 
 
-def missing_models(cell: dict[str, Any]) -> list[str]:
+def missing_models(cell: Cell) -> list[str]:
     """Messages for the models a cell uses whose weights are (still) absent."""
     return [f"model {name!r}: weights {shown_path(m['weights'])} not found; train them with `{m['command']}` "
             "(or run the suite with --train-missing)"
-            for name, m in (cell.get("models") or {}).items() if not present(Path(m["weights"]))]
+            for name, m in cell.models.items() if not present(Path(m["weights"]))]
 
 
 def shown_path(path: str | Path) -> str:

@@ -51,12 +51,12 @@ def write_partial(suite: dict[str, Any], board_status: dict[str, str], runs: str
     folder = ledger_dir(out, Path(suite["path"]).stem)
     cells = expand_cells(suite, runs, resolve=False)
     for cell in cells:
-        status = str(board_status.get(cell["id"], ""))
+        status = str(board_status.get(cell.id, ""))
         if status == "ok":
-            shutil.rmtree(folder / slug(cell["id"]), ignore_errors=True)
+            shutil.rmtree(folder / slug(cell.id), ignore_errors=True)
         if not status.startswith(PARTIAL):
             continue
-        for name in cell["dataset"]["sequences"]:
+        for name in cell.sequences:
             if not sequence_finished(cell, name):
                 continue
             seq = sequence_dir(cell, name)
@@ -64,13 +64,13 @@ def write_partial(suite: dict[str, Any], board_status: dict[str, str], runs: str
             if summary.get("restored"):  # taken from this very ledger: its file is there already
                 continue
             summary = {k: v for k, v in summary.items() if k != "cell"}
-            _write_gz(_entry_path(folder, cell["id"], name),
-                      {"cell": cell["id"], "sequence": name, "fingerprint": cell["fingerprint"],
-                       "params": shown_params(cell["params"]), "summary": summary,
+            _write_gz(_entry_path(folder, cell.id, name),
+                      {"cell": cell.id, "sequence": name, "fingerprint": cell.fingerprint,
+                       "params": shown_params(cell.params), "summary": summary,
                        "per_scan": (seq / "per_scan.csv").read_text()})
     if not folder.is_dir():
         return 0
-    known = {slug(c["id"]) for c in cells}
+    known = {slug(c.id) for c in cells}
     for sub in folder.iterdir():
         if sub.is_dir() and (sub.name not in known or not any(sub.iterdir())):
             shutil.rmtree(sub)
@@ -88,18 +88,18 @@ def restore_partial(suite: dict[str, Any], runs: str | Path, out: str | Path, da
         return 0
     restored = 0
     for cell in expand_cells(suite, runs, data, resolve=False):
-        for name in cell["dataset"]["sequences"]:
-            path = _entry_path(folder, cell["id"], name)
+        for name in cell.sequences:
+            path = _entry_path(folder, cell.id, name)
             if not path.is_file() or sequence_finished(cell, name):
                 continue
             record = json.loads(gzip.decompress(path.read_bytes()))
-            if record.get("fingerprint", {}).get("sha256") != cell["fingerprint"]["sha256"] \
-                    or comparable(record.get("params")) != comparable(cell["params"]):
+            if record.get("fingerprint", {}).get("sha256") != cell.fingerprint["sha256"] \
+                    or comparable(record.get("params")) != comparable(cell.params):
                 continue  # made by other code, weights or settings: the sequence runs again
             seq = sequence_dir(cell, name)
             seq.mkdir(parents=True, exist_ok=True)
             (seq / "per_scan.csv").write_text(record["per_scan"])
-            write_json(seq / "summary.json", {**record["summary"], "cell": cell,
+            write_json(seq / "summary.json", {**record["summary"], "cell": cell.to_dict(),
                                               "restored": {"from": str(path)}})  # last: it marks the sequence done
             restored += 1
     return restored

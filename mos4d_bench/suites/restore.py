@@ -23,6 +23,7 @@ import pandas as pd
 
 from mos4d_bench.results import write_json
 from mos4d_bench.suites.files import expand_cells
+from mos4d_bench.suites.spec import Cell
 
 RESTORED_COUNTS = "counts.csv.gz"  # a restored cell's per-scan counts (intervals.COUNT_COLUMNS)
 # Columns of a table that are not a cell's own figures: its identity, or derived when the table is written.
@@ -53,18 +54,18 @@ def _plain(value: Any) -> Any:
     return value.item() if hasattr(value, "item") else value
 
 
-def restorable(cell: dict[str, Any], row: dict[str, Any] | None, counts: pd.DataFrame | None,
+def restorable(cell: Cell, row: dict[str, Any] | None, counts: pd.DataFrame | None,
                sequences: list[str]) -> bool:
     """True when the committed ``row`` and ``counts`` are what running ``cell`` now would give."""
     if row is None or counts is None or row.get("status") != "ok":
         return False
-    if str(row.get("ran_fingerprint")) != cell["fingerprint"]["sha256"]:
+    if str(row.get("ran_fingerprint")) != cell.fingerprint["sha256"]:
         return False
     try:
         theirs = json.loads(row["params"]) if isinstance(row.get("params"), str) else {}
     except ValueError:
         return False
-    if comparable(theirs) != comparable(cell["params"]):
+    if comparable(theirs) != comparable(cell.params):
         return False
     return list(dict.fromkeys(counts["sequence"])) == list(sequences) and len(counts) == int(row.get("n_scans") or -1)
 
@@ -96,17 +97,16 @@ class Committed:
         return {k: _plain(v) for k, v in row.items() if k not in DERIVED and not k.startswith("param.")}
 
 
-def write_restored(cell: dict[str, Any], committed: Committed, figures: dict[str, Any] | None = None) -> Path:
+def write_restored(cell: Cell, committed: Committed, figures: dict[str, Any] | None = None) -> Path:
     """A folder for ``cell`` holding its committed row and counts as a run would (``summary.json`` marked
     ``restored``, ``counts.csv.gz``). ``cell`` is the config recorded there: with the fingerprint the row
     ran under when the current code is not known to reproduce it (the row then shows as stale)."""
-    folder = Path(cell["dir"])
+    folder = cell.folder
     folder.mkdir(parents=True, exist_ok=True)
-    committed.counts[cell["id"]].to_csv(folder / RESTORED_COUNTS, index=False,
-                                        compression={"method": "gzip", "mtime": 0})
-    figures = committed.figures(cell["id"]) if figures is None else figures
+    committed.counts[cell.id].to_csv(folder / RESTORED_COUNTS, index=False, compression={"method": "gzip", "mtime": 0})
+    figures = committed.figures(cell.id) if figures is None else figures
     write_json(folder / "summary.json", {
-        "level": "cell", "status": "ok", "cell": cell, "suite": cell["suite"], "seed": cell["seed"],
+        "level": "cell", "status": "ok", "cell": cell.to_dict(), "suite": cell.suite, "seed": cell.seed,
         "restored": {"table": str(committed.table), "commit": figures.get("commit"), "figures": figures},
         "provenance": {"git_commit": figures.get("commit") or "unknown"}})
     return folder
@@ -122,9 +122,9 @@ def restore_cells(suite: dict[str, Any], runs: str | Path, table: str | Path, sc
     sequences = list(suite["dataset"]["sequences"])
     restored = []
     for cell in expand_cells(suite, runs, data, resolve=False):
-        if Path(cell["dir"]).exists() or not restorable(cell, committed.rows.get(cell["id"]),
-                                                        committed.counts.get(cell["id"]), sequences):
+        if cell.folder.exists() or not restorable(cell, committed.rows.get(cell.id), committed.counts.get(cell.id),
+                                                  sequences):
             continue
         write_restored(cell, committed)
-        restored.append(cell["id"])
+        restored.append(cell.id)
     return restored

@@ -29,11 +29,12 @@ import pandas as pd
 
 from mos4d_bench.results import read_json, write_json
 from mos4d_bench.suites.cells import PARTIAL
-from mos4d_bench.suites.files import sequence_frames, slug
+from mos4d_bench.suites.files import slug
 from mos4d_bench.suites.identity import method_params, same_config
 from mos4d_bench.suites.intervals import COUNT_COLUMNS, EXACT_COLUMNS, counts_of
 from mos4d_bench.suites.models import missing_models
 from mos4d_bench.suites.restore import comparable
+from mos4d_bench.suites.spec import Cell
 
 FIXED = 5  # scored scans at the start of every sequence
 CHOSEN = 5  # scored scans of the one block the new fingerprint chooses
@@ -58,18 +59,18 @@ def _json(text: Any) -> Any:
         return None
 
 
-def same_scans(cell: dict[str, Any], counts: pd.DataFrame | None, n_scans: Any) -> bool:
+def same_scans(cell: Cell, counts: pd.DataFrame | None, n_scans: Any) -> bool:
     """The committed counts cover the cell's sequences, in order, with the row's number of scans."""
     if counts is None:
         return False
     try:
-        return (list(dict.fromkeys(counts["sequence"])) == list(cell["dataset"]["sequences"])
+        return (list(dict.fromkeys(counts["sequence"])) == list(cell.sequences)
                 and len(counts) == int(float(n_scans)))
     except (TypeError, ValueError):
         return False
 
 
-def verdict(cell: dict[str, Any], row: dict[str, Any] | None, counts: pd.DataFrame | None) -> Verdict:
+def verdict(cell: Cell, row: dict[str, Any] | None, counts: pd.DataFrame | None) -> Verdict:
     """What the committed ``row`` (and its per-scan ``counts``) of ``cell`` needs under the current code."""
     if row is None:
         return Verdict("run", "not in the table")
@@ -82,7 +83,7 @@ def verdict(cell: dict[str, Any], row: dict[str, Any] | None, counts: pd.DataFra
         return Verdict("run", "not run yet")
     if status not in ("ok", "stale"):
         return Verdict("failed", f"{status} ({row.get('error')})")
-    now = cell["fingerprint"]
+    now = cell.fingerprint
     if status == "ok" and str(row.get("ran_fingerprint")) == now["sha256"]:
         return Verdict("current")
     inputs = _json(row.get("ran_inputs"))
@@ -90,7 +91,7 @@ def verdict(cell: dict[str, Any], row: dict[str, Any] | None, counts: pd.DataFra
         return Verdict("re-run", "the row does not record which part of its fingerprint it ran with")
     if inputs != {"weights": now.get("weights") or [], "folders": now.get("folders") or []}:
         return Verdict("re-run", "its weights or input folders changed")
-    if comparable(_json(row.get("params")) or {}) != comparable(cell["params"]):
+    if comparable(_json(row.get("params")) or {}) != comparable(cell.params):
         return Verdict("re-run", "its parameters changed")
     record = _json(row.get("revalidation")) or {}
     if record.get("ok") is False and record.get("code") == now["code"]:
@@ -186,7 +187,7 @@ def _difference(block: Block, committed: pd.DataFrame, probe: pd.DataFrame) -> t
     return None, final_n, online_n
 
 
-def revalidate_cell(cell: dict[str, Any], counts: pd.DataFrame, work: str | Path) -> Outcome:
+def revalidate_cell(cell: Cell, counts: pd.DataFrame, work: str | Path) -> Outcome:
     """Run the probe of ``cell`` (its current config and fingerprint) against its committed ``counts``.
 
     Replays are written under ``work/CELL/code-CODE/`` and reused when run again (resumable).
@@ -196,29 +197,29 @@ def revalidate_cell(cell: dict[str, Any], counts: pd.DataFrame, work: str | Path
     from mos4d_bench.method import make_method
     from mos4d_bench.runner import run
 
-    ds, ev = cell["dataset"], cell["evaluation"]
-    method = make_method(cell["method"], **method_params(cell))
+    ds, ev = cell.dataset, cell.evaluation
+    method = make_method(cell.method, **method_params(cell))
     committed = {name: frame.reset_index(drop=True) for name, frame in counts.groupby("sequence", sort=False)}
     opened = {}
-    for name in ds["sequences"]:
-        opened[name] = open_sequence(ds["root"], name, format=ds["format"], frames=sequence_frames(ds, name),
-                                     poses=ds.get("poses") or "file", **ds.get("options", {}))
+    for name in ds.sequences:
+        opened[name] = open_sequence(ds.root, name, format=ds.format, frames=ds.frames_of(name),
+                                     poses=ds.poses or "file", **ds.options)
         if len(opened[name]) != len(committed.get(name, ())):
             return Outcome(False, 0, 0, len(counts), 0, 0.0, f"sequence {name} has {len(opened[name])} scans, "
                            f"the table {len(committed.get(name, ()))}")
-    blocks = plan({n: len(s) for n, s in opened.items()}, method, cell["fingerprint"]["sha256"])
-    root = Path(work) / slug(cell["id"]) / f"code-{cell['fingerprint']['code']}"
+    blocks = plan({n: len(s) for n, s in opened.items()}, method, cell.fingerprint["sha256"])
+    root = Path(work) / slug(cell.id) / f"code-{cell.fingerprint['code']}"
     final_n = online_n = steps = 0
     cpu_s = 0.0
     for block in blocks:
         folder = root / f"seq_{slug(block.sequence)}_{block.start}-{block.end}"
         marker = folder / "probe.json"
-        reuse = marker.is_file() and same_config(read_json(marker).get("cell", {}), cell)
+        reuse = marker.is_file() and same_config(read_json(marker).get("cell", {}), cell.to_dict())
         summary = read_json(folder / "summary.json") if reuse else run(
-            method, opened[block.sequence].slice(block.start, block.end), out=folder, min_range=ev["min_range"],
-            max_range=float("inf") if ev.get("max_range") is None else ev["max_range"], seed=cell["seed"])
+            method, opened[block.sequence].slice(block.start, block.end), out=folder, min_range=ev.min_range,
+            max_range=float("inf") if ev.max_range is None else ev.max_range, seed=cell.seed)
         if not reuse:
-            write_json(marker, {"cell": cell, "block": asdict(block)})
+            write_json(marker, {"cell": cell.to_dict(), "block": asdict(block)})
         probe = counts_of(pd.read_csv(folder / "per_scan.csv"), block.sequence)
         difference, f, o = _difference(block, committed[block.sequence], probe)
         steps += block.end - block.start

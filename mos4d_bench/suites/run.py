@@ -16,6 +16,7 @@ from mos4d_bench.suites.board import draw_sweep, leaderboard, write_leaderboard
 from mos4d_bench.suites.files import check_suite, choose_cells, chosen_models, expand_cells, load_suite
 from mos4d_bench.suites.intervals import add_intervals, suite_scans
 from mos4d_bench.suites.models import train_missing as train_models
+from mos4d_bench.suites.spec import Cell
 from mos4d_bench.viz.plots import grid_bar_chart
 
 
@@ -28,7 +29,7 @@ def cell_ops() -> CellOps:
 
 
 def run_suite(suite: str | Path | dict[str, Any], out: str | Path, data: str | Path | None = None, jobs: int = 1,
-              on_cell: Callable[[dict[str, Any], Path, int, int], None] | None = None, logger: Any = None,
+              on_cell: Callable[[Cell, Path, int, int], None] | None = None, logger: Any = None,
               log_runs: bool = False, force: bool = False, backend: Any = "local", address: str | None = None,
               train_missing: bool = False, only: list[str] | None = None,
               sequences: list[str] | None = None) -> pd.DataFrame:
@@ -61,17 +62,17 @@ def run_suite(suite: str | Path | dict[str, Any], out: str | Path, data: str | P
     if train_missing:
         train_models(suite, names=chosen_models(suite, out, data, only))
     cells = expand_cells(suite, out, data)
-    chosen_ids = {c["id"] for c in choose_cells(cells, only)}
-    write_json(out / "suite.json", {"suite": suite, "cells": [c["id"] for c in cells],
+    chosen_ids = {c.id for c in choose_cells(cells, only)}
+    write_json(out / "suite.json", {"suite": suite, "cells": [c.id for c in cells],
                                     "provenance": provenance(suite["run"]["seed"])})
     done = [] if force else [c for c in cells if cells_mod.cell_finished(c)]
-    todo = [c for c in cells if c not in done and c["id"] in chosen_ids]
+    todo = [c for c in cells if c not in done and c.id in chosen_ids]
     count = len(done)
     for cell in done:
         if on_cell:
-            on_cell(cell, Path(cell["dir"]) / "summary.json", count, len(cells))
+            on_cell(cell, cell.folder / "summary.json", count, len(cells))
 
-    def done_one(cell: dict[str, Any], path: Path) -> None:
+    def done_one(cell: Cell, path: Path) -> None:
         nonlocal count
         count += 1
         if on_cell:
@@ -98,7 +99,7 @@ def run_suite(suite: str | Path | dict[str, Any], out: str | Path, data: str | P
     return board
 
 
-def suite_board(suite: dict[str, Any], cells: list[dict[str, Any]]) -> pd.DataFrame:
+def suite_board(suite: dict[str, Any], cells: list[Cell]) -> pd.DataFrame:
     """The suite's table as its cell folders hold it now: ok, stale, failed or not run; intervals on the ok ones."""
     board = leaderboard([cells_mod.cell_row(c) for c in cells])
     ok = set(board.loc[board["status"] == "ok", "cell"]) if "status" in board else set()
@@ -109,6 +110,6 @@ def gather_suite(suite: dict[str, Any], out: str | Path, data: str | Path | None
     """The table of a suite run earlier into ``out``, without running anything (None when nothing ran there)."""
     suite = check_suite(suite) if "path" not in suite else suite
     cells = expand_cells(suite, out, data, resolve=False)
-    if not any(Path(c["dir"]).is_dir() for c in cells):
+    if not any(c.folder.is_dir() for c in cells):
         return None
     return suite_board(suite, cells)

@@ -105,8 +105,8 @@ def test_the_v_th_sweep_is_on_validation_data_over_the_test_range():
     suites = Path(__file__).resolve().parents[2] / "suites"
     sweep = load_suite(suites / "sceneflow-vth-val-v1.toml")
     cells = expand_cells(sweep, "/nonexistent", resolve=False)
-    assert {c["method"] for c in cells} == {"sceneflow"}
-    assert SceneFlowMethod().v_th in {c["params"]["v_th"] for c in cells}  # the default is one of the choices
+    assert {c.method for c in cells} == {"sceneflow"}
+    assert SceneFlowMethod().v_th in {c.params["v_th"] for c in cells}  # the default is one of the choices
     for name in ("synthetic-benchmark-v2", "sensor-shift-v2", "synthetic-generalization-v2", "pose-source-v2"):
         test = load_suite(suites / f"{name}.toml")
         assert test["evaluation"] == sweep["evaluation"], name

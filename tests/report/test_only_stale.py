@@ -34,7 +34,7 @@ def toy(tmp_path, monkeypatch):
     real = cells_mod.run_cell
 
     def counted(cell, *args, **kwargs):
-        ran.append(cell["id"])
+        ran.append(cell.id)
         return real(cell, *args, **kwargs)
 
     monkeypatch.setattr(cells_mod, "run_cell", counted)

@@ -15,7 +15,7 @@ def test_helimos_suite_trains_on_velodyne_and_tests_every_sensor(tmp_path, monke
     suite = load_suite(SUITE)
     assert suite["train"]["mos4d-helimos-velodyne"]["train"] == ["Velodyne/train"]
     cells = expand_cells(suite, tmp_path / "out", data=root)
-    assert {c["dataset"]["poses"] for c in cells} == {"kiss-icp"}
+    assert {c.dataset.poses for c in cells} == {"kiss-icp"}
     suite["methods"] = [m for m in suite["methods"] if m["name"] in ("static", "oracle")]
     board = run_suite(suite, tmp_path / "out", data=root)
     assert list(board["status"]) == ["ok", "ok"], board.get("error")

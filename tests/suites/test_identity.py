@@ -2,6 +2,7 @@
 (but each code fingerprint memoises into its own part of it)."""
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -9,6 +10,7 @@ import pytest
 import mos4d_bench.method
 from mos4d_bench.suites import cells
 from mos4d_bench.suites.identity import cell_fingerprint, method_params
+from mos4d_bench.suites.spec import Cell, CellData, Evaluation
 
 
 def test_a_cache_folder_is_a_memo_but_a_prediction_folder_is_an_input(tmp_path):
@@ -34,14 +36,15 @@ def test_a_cache_folder_is_a_memo_but_a_prediction_folder_is_an_input(tmp_path):
 
 def test_a_memo_is_kept_apart_per_code_fingerprint(tmp_path, monkeypatch):
     cache = str(tmp_path / "mos4d-logits")
-    cell = {"id": "c", "dir": str(tmp_path / "c"), "method": "mos4d", "params": {"strategy": "bayes", "cache": cache},
-            "dataset": {"sequences": ["00"]}, "evaluation": {"min_range": 0, "max_range": None},
-            "fingerprint": {"code": "aaaa"}}
-    changed = {**cell, "fingerprint": {"code": "bbbb"}}  # the engine or the network edited since
+    cell = Cell(id="c", dir=str(tmp_path / "c"), method="mos4d", params={"strategy": "bayes", "cache": cache},
+                dataset=CellData(format="semantickitti", sequences=["00"], frames=None, root=str(tmp_path)),
+                evaluation=Evaluation(0, None), seed=0, export_predictions=False, suite_name="s", suite_version=1,
+                fingerprint={"code": "aaaa"})
+    changed = replace(cell, fingerprint={"code": "bbbb"})  # the engine or the network edited since
     old, new = method_params(cell)["cache"], method_params(changed)["cache"]
     # New code never reads what old code memoised; the cell's config (its identity) is unchanged.
     assert old != new and Path(old).parent == Path(new).parent == Path(cache)
-    assert method_params(cell)["strategy"] == "bayes" and cell["params"]["cache"] == cache
+    assert method_params(cell)["strategy"] == "bayes" and cell.params["cache"] == cache
 
     received = []
 

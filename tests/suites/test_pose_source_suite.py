@@ -15,12 +15,12 @@ def test_pose_axis_names_cells_and_leaves_other_suites_alone(tmp_path):
     suite = load_suite(SUITES / "pose-source-v2.toml")
     cells = expand_cells(suite, tmp_path)
     sources = ("file", "odometry", "kiss-icp")
-    assert [c["id"] for c in cells] == [f"{m}_poses={p}" for m in ("sceneflow", "mos4d") for p in sources]
-    assert [c["dataset"]["poses"] for c in cells[:3]] == ["file", "odometry", "kiss-icp"]
+    assert [c.id for c in cells] == [f"{m}_poses={p}" for m in ("sceneflow", "mos4d") for p in sources]
+    assert [c.dataset.poses for c in cells[:3]] == ["file", "odometry", "kiss-icp"]
     assert suite["dataset"]["sequences"] == ["11", "12", "13", "14"] and suite["report"]["split"] == "test"
     # A suite without the key keeps its cells' configs (finished cells still resume).
     plain = expand_cells(load_suite(SUITES / "smoke-v1.toml"), tmp_path)
-    assert all("poses" not in c["dataset"] for c in plain)
+    assert all("poses" not in c.to_dict()["dataset"] for c in plain)
 
 
 def test_pose_sources_run_with_their_translation_errors(tmp_path, monkeypatch):

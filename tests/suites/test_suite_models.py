@@ -134,12 +134,12 @@ def test_cells_record_models_params_and_frames(setup):
     suite = load_suite(path)
     (tmp / "shipped.pt").write_text("0.2")
     weighted, static = expand_cells(suite, tmp / "out")
-    assert weighted["params"] == {"weights": str(tmp / "shipped.pt"), "note": str((tmp / "out").resolve() / "cache"),
-                                  "level": 0.9}  # the unknown optional parameter is not passed
-    assert weighted["models"]["toy"]["source"] == "shipped" and len(weighted["models"]["toy"]["sha256"]) == 64
-    assert "mos4d-bench train toy" in weighted["models"]["toy"]["command"]
-    assert static["params"] == {} and "models" not in static  # cells without models keep their old configs
-    assert weighted["dataset"]["frames"] == {"00": [0, 3], "01": [1, 4]}
+    assert weighted.params == {"weights": str(tmp / "shipped.pt"), "note": str((tmp / "out").resolve() / "cache"),
+                               "level": 0.9}  # the unknown optional parameter is not passed
+    assert weighted.models["toy"]["source"] == "shipped" and len(weighted.models["toy"]["sha256"]) == 64
+    assert "mos4d-bench train toy" in weighted.models["toy"]["command"]
+    assert static.params == {} and "models" not in static.to_dict()  # cells without models keep their old configs
+    assert weighted.dataset.frames == {"00": [0, 3], "01": [1, 4]}
 
 
 def test_missing_weights_fail_the_cell_with_the_command_then_train_missing_makes_them(setup):
@@ -168,7 +168,7 @@ def test_moved_output_folder_still_resumes_with_out_paths(setup, monkeypatch):
 
     ran = []
     real = cells.run_cell
-    monkeypatch.setattr(cells, "run_cell", lambda cell, **kw: ran.append(cell["id"]) or real(cell, **kw))
+    monkeypatch.setattr(cells, "run_cell", lambda cell, **kw: ran.append(cell.id) or real(cell, **kw))
     run_suite(path, tmp / "moved")
     assert ran == []
 
@@ -198,17 +198,17 @@ def test_every_repository_suite_loads_and_expands(tmp_path):
         for cell in counts[path.stem]:
             # Methods read their settings from the weights when built: where those exist, the cell's
             # parameters must agree with them; where they are not trained yet, every name must exist.
-            weights = cell["params"].get("weights")
+            weights = cell.params.get("weights")
             if weights and not Path(weights).exists():
-                assert set(cell["params"]) <= set(inspect.signature(method_class(cell["method"])).parameters)
+                assert set(cell.params) <= set(inspect.signature(method_class(cell.method)).parameters)
             else:
-                make_method(cell["method"], **cell["params"])
+                make_method(cell.method, **cell.params)
     sweep = counts["receding-prior-sweep-v2"]
-    assert len(sweep) == 40 and {c["params"]["prior"] for c in sweep} == {0.01, 0.05, 0.1, 0.25, 0.5, 0.75, 0.9, 0.99}
+    assert len(sweep) == 40 and {c.params["prior"] for c in sweep} == {0.01, 0.05, 0.1, 0.25, 0.5, 0.75, 0.9, 0.99}
     # the window (N, dt) comes from each model's weights; the cells are labelled with it
-    assert {c["id"].split("_prior=")[0] for c in sweep} == {"N2-dt0.1", "N5-dt0.1", "N10-dt0.1", "N5-dt0.2", "N5-dt0.3"}
-    assert all(c["params"]["cache"].endswith("mos4d-logits") for c in sweep)
-    ablation = {c["id"]: c["params"] for c in counts["ablation-v2"]}
+    assert {c.id.split("_prior=")[0] for c in sweep} == {"N2-dt0.1", "N5-dt0.1", "N10-dt0.1", "N5-dt0.2", "N5-dt0.3"}
+    assert all(c.params["cache"].endswith("mos4d-logits") for c in sweep)
+    ablation = {c.id: c.params for c in counts["ablation-v2"]}
     assert set(ablation) == {"online", "window", "latest", "bayes", "bayes-p0.25", "D-no-poses", "D-no-poses-test-only",
                              "E-single-output"}
     assert ablation["D-no-poses"]["poses"] is False and ablation["E-single-output"]["strategy"] == "online"
@@ -217,20 +217,20 @@ def test_every_repository_suite_loads_and_expands(tmp_path):
     assert suite["train"]["mos4d-urban-noposes"]["params"]["poses"] is False
     assert suite["train"]["mos4d-urban-single"]["params"]["loss_scans"] == "current"
     test_cells = counts["semantickitti-test-v1"]
-    assert all(c["export_predictions"] and c["submission_zip"] for c in test_cells)
-    apollo = counts["apollo-v1"][0]["dataset"]
-    assert apollo["format"] == "apollo" and apollo["frames"] == {"02": [22300, 24301], "03": [3100, 3601]}
+    assert all(c.export_predictions and c.submission_zip for c in test_cells)
+    apollo = counts["apollo-v1"][0].dataset
+    assert apollo.format == "apollo" and apollo.frames == {"02": [22300, 24301], "03": [3100, 3601]}
     shift = load_suite(REPO / "suites" / "sensor-shift-v2.toml")
     assert shift["dataset"]["synthetic"] == {"domain": "urban", "sensor": "vlp16", "preset": "default"}
-    assert [c["id"] for c in counts["sensor-shift-v2"]] == [c["id"] for c in counts["synthetic-benchmark-v2"]]
+    assert [c.id for c in counts["sensor-shift-v2"]] == [c.id for c in counts["synthetic-benchmark-v2"]]
     # Table I at benchmark size: Table I's very cells on 48 sequences, simulated by the command its comment gives
     large, table1 = counts["synthetic-benchmark-large-v1"], counts["synthetic-benchmark-v2"]
-    assert [(c["id"], c["params"]) for c in large] == [(c["id"], c["params"]) for c in table1]
-    assert large[0]["dataset"]["sequences"] == [f"{i:02d}" for i in range(11, 59)]
+    assert [(c.id, c.params) for c in large] == [(c.id, c.params) for c in table1]
+    assert large[0].sequences == [f"{i:02d}" for i in range(11, 59)]
     text = (REPO / "suites" / "synthetic-benchmark-large-v1.toml").read_text()
     command = next(line for line in text.splitlines() if "mos4d-bench simulate" in line).split()
     option = dict(zip(command, command[1:]))
-    assert sequence_ids(option["--sequences"]) == large[0]["dataset"]["sequences"]
+    assert sequence_ids(option["--sequences"]) == large[0].sequences
     assert int(option["--scans"]) == PRESETS["default"]["test_scans"] and option["--seed"] == "0"
     assert option["--azimuth"] == "0" and PRESETS["default"]["azimuth"] is None  # both: the sensor's native count
     assert command[command.index("simulate") + 1] == load_suite(REPO / "suites" / "synthetic-benchmark-large-v1.toml")[

@@ -84,8 +84,8 @@ def test_include_overrides_keys_and_grid_expands(suite_file, tmp_path):
     assert suite["evaluation"] == {"max_range": 40.0, "min_range": 1.0}
     assert suite["dataset"]["sequences"] == ["00", "01"]
     cells = expand_cells(suite, tmp_path / "out")
-    assert [c["id"] for c in cells] == ["random_p=0.1", "random_p=0.9", "oracle", "bad-p", "crashy", "nan-scores"]
-    assert cells[1]["params"] == {"seed": 1, "p": 0.9}
+    assert [c.id for c in cells] == ["random_p=0.1", "random_p=0.9", "oracle", "bad-p", "crashy", "nan-scores"]
+    assert cells[1].params == {"seed": 1, "p": 0.9}
 
 
 def test_failed_cells_are_isolated_and_resume_skips_finished_cells(suite_file, tmp_path, monkeypatch):
@@ -118,7 +118,7 @@ def test_failed_cells_are_isolated_and_resume_skips_finished_cells(suite_file, t
     mtime = (out / "oracle" / "summary.json").stat().st_mtime_ns
     ran = []
     real = suites_runner.run_cell
-    monkeypatch.setattr(suites_runner, "run_cell", lambda cell, **kw: ran.append(cell["id"]) or real(cell, **kw))
+    monkeypatch.setattr(suites_runner, "run_cell", lambda cell, **kw: ran.append(cell.id) or real(cell, **kw))
     board2 = run_suite(suite_file, out)
     assert ran == ["bad-p", "crashy", "nan-scores"]
     assert (out / "oracle" / "summary.json").stat().st_mtime_ns == mtime
