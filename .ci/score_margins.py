@@ -51,7 +51,7 @@ def final_scores(spec: str, seq, max_range: float) -> dict[int, np.ndarray]:
 def main(specs: list[str]) -> None:
     suite = load_suite(SUITE)
     ds = expand_cells(suite, "/tmp/unused")[0].dataset
-    max_range = suite["evaluation"]["max_range"]
+    max_range = suite.evaluation.max_range
     for spec in specs:
         runs = {}
         for threads in (1, 2):

@@ -75,10 +75,10 @@ def main(argv: list[str] | None = None) -> int:
         run_suite(suite, out, force=True)
         cells = g.cells_from_suite_dir(out)
         root = expand_cells(suite, out)[0].dataset.root
-    data = g.data_sha256(root, suite["dataset"]["sequences"], suite["dataset"].get("frames"))
+    data = g.data_sha256(root, suite.dataset.sequences, suite.dataset.frames)
     suite_path = args.suite.resolve()
     facts = {"suite": str(suite_path.relative_to(REPO)) if suite_path.is_relative_to(REPO) else str(args.suite),
-             "suite_version": suite["version"], "world_version": WORLD_VERSION, "data_sha256": data}
+             "suite_version": suite.version, "world_version": WORLD_VERSION, "data_sha256": data}
 
     if args.update:
         old = json.loads(args.golden.read_text()) if args.golden.is_file() else {}

@@ -48,6 +48,7 @@ def demo(
 ) -> None:
     """Build (once, cached) a small synthetic sequence, run every available method, print the leaderboard."""
     from mos4d_bench.datasets.synthetic import SPLITS
+    from mos4d_bench.suites.schema import parse_suite
     from mos4d_bench.viz import make_logger
 
     console = Console(stderr=True)
@@ -55,9 +56,9 @@ def demo(
     # Held-out data only: the shipped weights were trained on the train split and chosen on val.
     sequences = [SPLITS["test"][0]]
     chosen = [{"name": n.strip()} for n in methods.split(",")] if methods else demo_methods(console)
-    suite = {"name": "demo", "version": 1,
-             "dataset": {"format": "semantickitti", "root": str(root), "sequences": sequences},
-             "methods": chosen}
+    suite = parse_suite({"name": "demo", "version": 1,
+                         "dataset": {"format": "semantickitti", "root": str(root), "sequences": sequences},
+                         "methods": chosen})
     logger = make_logger(out / "demo.rrd" if rerun else None, spawn=rerun_spawn)
     try:
         board = run_with_progress(suite, out, None, 1, logger if logger.enabled else None, log_runs=True, force=True)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pandas as pd
 import typer
@@ -13,6 +14,9 @@ from rich.table import Table
 from mos4d_bench.cli.app import app
 from mos4d_bench.cli.common import sequence_ids, table_console, user_errors
 from mos4d_bench.progress import Progress
+
+if TYPE_CHECKING:
+    from mos4d_bench.suites.spec import Suite
 
 SHOWN = ("rank", "cell", "iou_final", "iou_online", "precision", "recall", "latency_ms_p50", "hz", "status")
 
@@ -40,7 +44,7 @@ def leaderboard_table(board: pd.DataFrame, title: str) -> Table:
     return table
 
 
-def run_with_progress(suite, out: Path, data: Path | None, jobs: int, logger, log_runs: bool = False,
+def run_with_progress(suite: Suite, out: Path, data: Path | None, jobs: int, logger, log_runs: bool = False,
                       force: bool = False, backend="local", address: str | None = None,
                       only: list[str] | None = None, sequences: list[str] | None = None) -> pd.DataFrame:
     from mos4d_bench.suites import run_suite
@@ -57,16 +61,17 @@ def run_with_progress(suite, out: Path, data: Path | None, jobs: int, logger, lo
                          force=force, backend=backend, address=address, only=only, sequences=sequences)
 
 
-def prepare_models(suite: dict, train_missing: bool, console: Console, names: list[str] | None = None) -> None:
+def prepare_models(suite: Suite, train_missing: bool, console: Console, names: list[str] | None = None) -> None:
     """Train the missing models (``--train-missing``) of the suite, or of ``names``, or say which commands make them."""
-    from mos4d_bench.suites.models import model_status, referenced
+    from mos4d_bench.suites.models import model_of, model_status
     from mos4d_bench.suites.models import train_missing as train_models
+    from mos4d_bench.suites.spec import referenced
 
     if train_missing:
         train_models(suite, names=names, echo=lambda text: console.print(f"[cyan]{escape(text)}[/cyan]"))
         return
-    for name in referenced(suite) if names is None else names:
-        status = model_status(suite, name)
+    for name in referenced(suite.methods) if names is None else names:
+        status = model_status(model_of(suite, name))
         if status.source == "missing":
             console.print(f"[yellow]model {name}: no weights at {escape(str(status.weights))}; its cells will fail. "
                           f"Train it with\n  {escape(status.command)}\nor add --train-missing[/yellow]")
@@ -107,10 +112,10 @@ def suite_command(
 
     err = Console(stderr=True, soft_wrap=True)
     loaded = load_suite(find_suite(suite))
-    given = data if data is not None else loaded["dataset"].get("root")
+    given = data if data is not None else loaded.dataset.root
     if given is not None and not Path(given).expanduser().exists():
         # Every cell would fail on it: one line instead (a suite's comment says how to get its data).
-        raise FileNotFoundError(f"{given}: no such dataset folder (suite {loaded['name']} v{loaded['version']}'s "
+        raise FileNotFoundError(f"{given}: no such dataset folder (suite {loaded.title}'s "
                                 f"{'--data' if data is not None else '[dataset] root'}; give --data ROOT)")
     if backend == "local" and (address or shared_fs):
         raise BackendError("--address and --shared-fs are for --backend ray")
@@ -124,7 +129,7 @@ def suite_command(
                                   only=only, sequences=sequence_ids(sequences) if sequences else None)
     finally:
         logger.close()
-    title = f"{loaded['name']} v{loaded['version']} -> {out / 'leaderboard.md'}"
+    title = f"{loaded.title} -> {out / 'leaderboard.md'}"
     table_console().print(leaderboard_table(board, title))
     failed = int((board["status"] == "failed").sum())
     waiting = int(board["status"].astype(str).str.startswith(("not run", "partial")).sum())

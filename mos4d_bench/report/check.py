@@ -33,7 +33,7 @@ def check(out: str | Path = "leaderboard", suites: list[str] | None = None,
     problems = []
     for name in suites or leaderboard_suites(folder):
         suite = load_suite(find_suite(name, folder))
-        stem = Path(suite["path"]).stem
+        stem = suite.stem
         table = out / f"{stem}.csv"
         if not table.is_file():
             problems.append(f"{stem}: no committed table {table}")

@@ -33,19 +33,19 @@ import pandas as pd
 from mos4d_bench.scoring.bootstrap import verdict
 from mos4d_bench.suites.board import ran_settings
 from mos4d_bench.suites.intervals import SuiteScans
+from mos4d_bench.suites.spec import ReportSpec
 
 
 @dataclass
 class Evidence:
-    """What claims are judged on: each suite's table, file and per-scan counts, by file stem."""
+    """What claims are judged on: each suite's table, ``[report]`` and per-scan counts, by file stem."""
 
     boards: dict[str, pd.DataFrame]
-    suites: dict[str, dict[str, Any]]
+    reports: dict[str, ReportSpec]
     scans: dict[str, SuiteScans] = field(default_factory=dict)
 
     def serving(self, claim: str) -> list[str]:
-        return [stem for stem, suite in self.suites.items() if stem in self.boards
-                and claim in ((suite.get("report") or {}).get("claims") or [])]
+        return [stem for stem, report in self.reports.items() if stem in self.boards and claim in report.claims]
 
 
 def _ok(board: pd.DataFrame | None) -> pd.DataFrame:
@@ -122,7 +122,7 @@ def _suite_for(ev: Evidence, claim: str) -> tuple[str | None, str | None]:
     names = ev.serving(claim)
     if not names:
         return None, "no suite in this leaderboard declares this claim"
-    tested = [n for n in names if (ev.suites[n].get("report") or {}).get("split") == "test"]
+    tested = [n for n in names if ev.reports[n].split == "test"]
     if not tested:
         return None, f"{', '.join(names)} declare it but none is on a test split ([report] split = \"test\")"
     return ([n for n in tested if complete(ev.boards[n])] or tested)[0], None
@@ -183,7 +183,7 @@ def claim_generalization(ev: Evidence) -> dict[str, Any]:
 def claim_receding_bayes(ev: Evidence) -> dict[str, Any]:
     stem, why = _suite_for(ev, "receding-horizon")
     judged = [stem] if stem and not _role(_ok(ev.boards[stem]), "proposed").empty else \
-        [s for s in ev.serving("receding-horizon") if (ev.suites[s].get("report") or {}).get("split") == "test"
+        [s for s in ev.serving("receding-horizon") if ev.reports[s].split == "test"
          and not _role(_ok(ev.boards[s]), "proposed").empty]
     if not judged:
         return {"verdict": "not run", "numbers": why or "no test suite with a proposed row serves this claim",
@@ -203,12 +203,13 @@ def claim_receding_bayes(ev: Evidence) -> dict[str, Any]:
         text += f"; at the paper's prior: {_iou_text(ev.scans.get(stem), paper.iloc[0])}, " + "; ".join(paper_texts)
     for other in ev.serving("receding-horizon"):
         sweep = _role(_ok(ev.boards[other]), "sweep")
-        report = ev.suites[other].get("report") or {}
-        if not sweep.empty and report.get("chosen_on") in ev.boards:
+        report = ev.reports[other]
+        if not sweep.empty and report.chosen_on in ev.boards:
             text += "; " + _prior_choice(ev, other)
         elif not sweep.empty:
             best = sweep.loc[sweep["iou_final"].idxmax()]
-            text += f"; best prior in {other} ({report.get('split', '?')}): {_iou_text(ev.scans.get(other), best)}"
+            split = report.split if report.split is not None else "?"
+            text += f"; best prior in {other} ({split}): {_iou_text(ev.scans.get(other), best)}"
     return {"verdict": result, "numbers": text, "source": stem}
 
 
@@ -226,8 +227,8 @@ def _prior_choice(ev: Evidence, stem: str) -> str:
     """Per window variant of a test sweep, the prior its validation sweep (``[report] chosen_on``)
     chose, that prior's IoU on test, and the test's own best prior with the paired difference:
     what choosing on validation costs on held-out scans."""
-    report = ev.suites[stem].get("report") or {}
-    x, chosen_on, scans = (report.get("sweep") or {}).get("x", "prior"), report["chosen_on"], ev.scans.get(stem)
+    report = ev.reports[stem]
+    x, chosen_on, scans = report.sweep.x if report.sweep else "prior", report.chosen_on, ev.scans.get(stem)
     validation = _variants(_role(_ok(ev.boards[chosen_on]), "sweep"), x)
     tested = _variants(_role(_ok(ev.boards[stem]), "sweep"), x)
     texts = []

@@ -8,23 +8,9 @@ report's columns, with the suite, dataset, models and provenance: git commit, ve
 (bar chart), ``NAME-sweep.png`` for a suite with a sweep, ``claims.md`` (the paper's claims
 checked against the tables) and ``README.md`` (the index).
 
-A suite's ``[report]`` section says how it is shown::
-
-    [report]
-    title = "Table I: ..."                     # the heading (default: the suite's name)
-    paper = "Table I"                          # what it reproduces
-    columns = ["rank", "cell", "iou_final"]    # the Markdown table's columns (the CSV has all)
-    sweep = { x = "prior", y = "iou_final", series = ["n_scans", "dt"] }   # a line plot over a parameter
-    paired = { axis = "poses", reference = "file" }   # each cell minus the one with poses=file (paired interval)
-    compare = { suite = "synthetic-benchmark-v2", label = "hdl64", columns = ["iou_final"] }
-                                               # that suite's values of the same cells, and the change
-    leaderboard = true                         # part of the default leaderboard (`mos4d-bench leaderboard`)
-    order = 10                                 # its place there (smaller first)
-    claims = ["state-of-the-art"]              # the paper's claims judged on this suite (mos4d_bench.report.claims)
-    split = "test"                             # the data's split: claims are judged on test suites only
-    bootstrap = { block = 20, resamples = 2000 }   # the intervals (mos4d_bench.scoring.bootstrap)
-
-Claims find their cells by the ``role`` of each ``[[methods]]`` entry (e.g. ``role = "proposed"``).
+A suite's ``[report]`` section (a :class:`~mos4d_bench.suites.spec.ReportSpec`; its keys:
+``docs/suite-schema.md``) says how it is shown and which of the paper's claims it serves; claims
+find their cells by the ``role`` of each ``[[methods]]`` entry (e.g. ``role = "proposed"``).
 """
 
 from __future__ import annotations
@@ -45,6 +31,7 @@ from mos4d_bench.suites.intervals import SuiteScans, read_scans, suite_scans
 from mos4d_bench.suites.partial import ledger_dir, restore_partial, write_partial
 from mos4d_bench.suites.restore import restore_cells
 from mos4d_bench.suites.run import gather_suite
+from mos4d_bench.suites.spec import ReportSpec, Suite
 
 SCANS_SUFFIX = ".scans.csv.gz"  # a suite's per-scan counts, committed beside its table
 
@@ -55,22 +42,21 @@ def leaderboard_suites(folder: Path | None = None) -> list[str]:
     """The suites whose ``[report]`` says ``leaderboard = true``, by ``order`` then name."""
     found = []
     for path in sorted((folder or suites_dir()).glob("*.toml")):
-        suite = load_suite(path)
-        report = suite.get("report") or {}
-        if report.get("leaderboard"):
-            found.append((report.get("order", 1000), path.stem, str(path)))
+        report = load_suite(path).report
+        if report.leaderboard:
+            found.append((report.order, path.stem, str(path)))
     return [path for _, _, path in sorted(found)]
 
 
-def gather(suite: dict[str, Any], runs: Path, run: bool = True, **run_options: Any) -> pd.DataFrame:
+def gather(suite: Suite, runs: Path, run: bool = True, **run_options: Any) -> pd.DataFrame:
     """The suite's leaderboard: run it into ``RUNS/NAME`` (resuming), or read what an earlier run wrote."""
-    out = runs / Path(suite["path"]).stem
+    out = runs / suite.stem
     if run:
         return run_suite(suite, out, **run_options)
     board = gather_suite(suite, out, run_options.get("data"))
     if board is None:
-        raise LeaderboardError(f"{suite['name']}: no results in {out} "
-                               f"(run it: mos4d-bench suite {suite['path']} --out {out})")
+        raise LeaderboardError(f"{suite.name}: no results in {out} "
+                               f"(run it: mos4d-bench suite {suite.path} --out {out})")
     return board
 
 
@@ -129,10 +115,10 @@ def build(suites: list[str] | None = None, out: str | Path = "leaderboard", runs
     defaults = leaderboard_suites(folder)
     loaded = {name: load_suite(find_suite(name, folder)) for name in (suites or defaults)}
     boards: dict[str, pd.DataFrame] = {}
-    shown: dict[str, dict[str, Any]] = {}
+    shown: dict[str, ReportSpec] = {}
 
-    def board_of(suite: dict[str, Any]) -> pd.DataFrame:
-        stem = Path(suite["path"]).stem
+    def board_of(suite: Suite) -> pd.DataFrame:
+        stem = suite.stem
         if stem not in boards:
             if on_suite:
                 on_suite(stem)
@@ -146,7 +132,7 @@ def build(suites: list[str] | None = None, out: str | Path = "leaderboard", runs
             if resumed and on_note:
                 on_note(f"{runs / stem}: {resumed} finished sequence(s) of unfinished cells taken from the committed "
                         f"{ledger_dir(out, stem)}, not run again")
-            boards[stem], shown[stem] = gather(suite, runs, run=run, data=data, **run_options), suite
+            boards[stem], shown[stem] = gather(suite, runs, run=run, data=data, **run_options), suite.report
         return boards[stem]
 
     written, entries = [], []
@@ -154,9 +140,9 @@ def build(suites: list[str] | None = None, out: str | Path = "leaderboard", runs
     for suite in loaded.values():
         check_report(suite)
         board = board_of(suite)
-        spec = (suite.get("report") or {}).get("compare")
-        other = board_of(load_suite(find_suite(spec["suite"], folder))) if spec else None
-        stem = Path(suite["path"]).stem
+        spec = suite.report.compare
+        other = board_of(load_suite(find_suite(spec.suite, folder))) if spec else None
+        stem = suite.stem
         scans[stem] = scans_of(suite, board, runs / stem)
         committed = committed_board(out, stem)
         if committed is not None and on_note:  # before the rebuilt table replaces it
@@ -166,7 +152,7 @@ def build(suites: list[str] | None = None, out: str | Path = "leaderboard", runs
         if write_partial(suite, dict(zip(board["cell"], board["status"])), runs / stem, out):
             written.append(ledger_dir(out, stem))
         entries.append(_entry(suite, board))
-    rebuilt = {Path(suite["path"]).stem for suite in loaded.values()}
+    rebuilt = {suite.stem for suite in loaded.values()}
     # Default suites not rebuilt now (a suite read only as another's comparison included), and any other
     # suite with a committed table (one built with --suites, e.g. the large Table I as it accumulates):
     # their committed tables and per-scan counts, what the index and the claims stand on.
@@ -174,18 +160,17 @@ def build(suites: list[str] | None = None, out: str | Path = "leaderboard", runs
               if str(p) not in defaults and (out / f"{p.stem}.csv").is_file()]
     kept = [load_suite(path) for path in [*defaults, *others] if Path(path).stem not in rebuilt]
     for suite in kept:
-        stem = Path(suite["path"]).stem
+        stem = suite.stem
         committed = committed_board(out, stem)
         if committed is None:
             continue
         entries.append(_entry(suite, committed))
         if (out / f"{stem}{SCANS_SUFFIX}").is_file():
-            boards[stem], shown[stem] = committed, suite
+            boards[stem], shown[stem] = committed, suite.report
             scans[stem] = read_scans(suite, out / f"{stem}{SCANS_SUFFIX}")
     entries.sort(key=lambda e: (e["order"], e["stem"]))  # as the default leaderboard orders suites
     # A claim resting on a kept suite without per-scan counts cannot be judged again: its line stays.
-    unjudged = {claim: stem for suite in kept if (stem := Path(suite["path"]).stem) not in scans
-                for claim in (suite.get("report") or {}).get("claims") or []}
+    unjudged = {claim: suite.stem for suite in kept if suite.stem not in scans for claim in suite.report.claims}
     for claim, stem in sorted(unjudged.items()):
         if on_note:
             on_note(f"{out / 'claims.md'}: claim {claim!r} kept as committed: it rests on {stem}, whose per-scan "
@@ -201,10 +186,9 @@ def build(suites: list[str] | None = None, out: str | Path = "leaderboard", runs
     return written
 
 
-def _entry(suite: dict[str, Any], board: pd.DataFrame) -> dict[str, Any]:
-    return {"name": suite["name"], "stem": Path(suite["path"]).stem,
-            "paper": (suite.get("report") or {}).get("paper"), "board": board,
-            "order": (suite.get("report") or {}).get("order", 1000)}
+def _entry(suite: Suite, board: pd.DataFrame) -> dict[str, Any]:
+    return {"name": suite.name, "stem": suite.stem, "paper": suite.report.paper, "board": board,
+            "order": suite.report.order}
 
 
 def committed_board(out: Path, stem: str) -> pd.DataFrame | None:
@@ -218,7 +202,7 @@ def committed_board(out: Path, stem: str) -> pd.DataFrame | None:
     return board
 
 
-def scans_of(suite: dict[str, Any], board: pd.DataFrame, run_dir: Path) -> SuiteScans:
+def scans_of(suite: Suite, board: pd.DataFrame, run_dir: Path) -> SuiteScans:
     """The per-scan counts of the suite's finished cells in ``run_dir`` (for intervals and paired claims)."""
     cells = expand_cells(suite, run_dir, resolve=False)
     ok = set(board.loc[board["status"] == "ok", "cell"]) if "status" in board else set()

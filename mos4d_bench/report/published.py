@@ -53,17 +53,6 @@ def published_rows(table: str) -> list[dict[str, Any]]:
             for row in spec["rows"]]
 
 
-def published_of(report: dict[str, Any]) -> str | None:
-    """The table a suite's ``[report]`` asks for (``published = "NAME"``), or None (absent, ``false`` or ``""``)."""
-    name = report.get("published")
-    if name in (None, False, ""):
-        return None
-    if not isinstance(name, str):
-        raise ValueError(f"[report] published must name a table of {PUBLISHED_FILE} or be false, got {name!r}")
-    published_rows(name)  # an unknown name fails when the suite is checked, not when its table is written
-    return name
-
-
 def with_published_rows(shown: pd.DataFrame, table: str) -> pd.DataFrame:
     """The shown table with the published rows appended: no rank, marked :data:`MARK`, only ``iou_final`` filled."""
     rows = [{"rank": "", "cell": f"{r['system']} ({MARK})", "iou_final": f"{r['iou']:.4f}", "status": MARK}

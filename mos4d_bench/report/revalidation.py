@@ -24,6 +24,7 @@ from mos4d_bench.suites.cells import ran_fingerprint
 from mos4d_bench.suites.partial import restore_partial
 from mos4d_bench.suites.restore import Committed, write_restored
 from mos4d_bench.suites.revalidate import Outcome, revalidate_cell, verdict
+from mos4d_bench.suites.spec import Suite
 
 
 @dataclass
@@ -38,7 +39,7 @@ class Revalidation:
     written: list[Path] = field(default_factory=list)
 
 
-def _restore_suite(suite: dict[str, Any], runs: Path, committed: Committed, data: str | Path | None,
+def _restore_suite(suite: Suite, runs: Path, committed: Committed, data: str | Path | None,
                    updates: dict[str, tuple[dict[str, Any], dict[str, Any]]]) -> None:
     """Every committed cell of ``suite`` as a folder in ``runs``: current rows as they are, ``updates``
     (fingerprint, figures) as revalidated, other finished rows with the fingerprint they ran under (stale)."""
@@ -68,7 +69,7 @@ def revalidate(suites: list[str] | None = None, out: str | Path = "leaderboard",
     out, work = Path(out), Path(work)
     folder = Path(suites_folder) if suites_folder else None
     defaults = leaderboard_suites(folder)
-    chosen = {Path(s["path"]).stem: s for s in (load_suite(find_suite(n, folder)) for n in (suites or defaults))}
+    chosen = {s.stem: s for s in (load_suite(find_suite(n, folder)) for n in (suites or defaults))}
     commit = git_commit()
     result = Revalidation()
     updates: dict[str, dict[str, tuple[dict[str, Any], dict[str, Any]]]] = {}
@@ -110,6 +111,6 @@ def revalidate(suites: list[str] | None = None, out: str | Path = "leaderboard",
         for stem, suite in shown.items():
             committed = Committed.read(out / f"{stem}.csv", out / f"{stem}{SCANS_SUFFIX}")
             _restore_suite(suite, runs / stem, committed, data, updates.get(stem, {}))
-        result.written = build([chosen[s]["path"] for s in updates], out=out, runs=runs, run=False, data=data,
+        result.written = build([chosen[s].path for s in updates], out=out, runs=runs, run=False, data=data,
                                suites_folder=suites_folder, readme=readme, on_note=echo)
     return result

@@ -1,6 +1,6 @@
 """One suite's report in ``leaderboard/``: ``NAME.csv``, ``NAME.md`` (provenance, intervals, commits), plots.
 
-A suite's ``[report]`` section says how it is shown (see :mod:`mos4d_bench.report.leaderboard`).
+A suite's ``[report]`` section (:class:`~mos4d_bench.suites.spec.ReportSpec`) says how it is shown.
 """
 
 from __future__ import annotations
@@ -16,14 +16,14 @@ import numpy as np
 import pandas as pd
 
 from mos4d_bench.provenance import git_commit, machine, package_versions
-from mos4d_bench.report.published import comparison, published_lines, published_of, with_published_rows
+from mos4d_bench.report.published import comparison, published_lines, published_rows, with_published_rows
 from mos4d_bench.results import read_json
 from mos4d_bench.sim.world import WORLD_VERSION
 from mos4d_bench.suites import suites_dir
 from mos4d_bench.suites.board import draw_sweep, sweep_keys, to_markdown, with_params
-from mos4d_bench.suites.intervals import SuiteScans, bootstrap_of
+from mos4d_bench.suites.intervals import SuiteScans
 from mos4d_bench.suites.models import shown_path
-from mos4d_bench.suites.spec import DEFAULT_COLUMNS
+from mos4d_bench.suites.spec import Compare, Paired, ReportSpec, Suite
 from mos4d_bench.viz.plots import grid_bar_chart
 
 
@@ -31,37 +31,35 @@ class LeaderboardError(ValueError):
     """A suite that cannot be shown (not run yet, a bad ``[report]``)."""
 
 
-def check_report(suite: dict[str, Any]) -> dict[str, Any]:
-    """The suite's ``[report]`` (its keys checked when it was loaded) with its defaults; raises when it names a
-    published table there is none of."""
-    report = dict(suite.get("report") or {})
-    report.setdefault("title", f"{suite['name']} v{suite['version']}")
-    report.setdefault("columns", DEFAULT_COLUMNS)
-    try:
-        report["published"] = published_of(report)
-    except ValueError as exc:
-        raise LeaderboardError(f"{suite['path']}: {exc}") from None
-    return report
+def check_report(suite: Suite) -> ReportSpec:
+    """The suite's ``[report]`` (its keys were checked when it was loaded); raises when it names a published
+    table there is none of."""
+    if suite.report.published:
+        try:
+            published_rows(suite.report.published)
+        except ValueError as exc:
+            raise LeaderboardError(f"{suite.path}: {exc}") from None
+    return suite.report
 
 
-def dataset_text(suite: dict[str, Any], data: str | Path | None = None) -> str:
-    ds = suite["dataset"]
+def dataset_text(suite: Suite, data: str | Path | None = None) -> str:
+    ds = suite.dataset
     if data is not None:
-        where = f"`{shown_path(data)}` ({ds['format']})"
-    elif ds.get("root"):
-        where = f"`{shown_path(ds['root'])}` ({ds['format']})"
+        where = f"`{shown_path(data)}` ({ds.format})"
+    elif ds.root:
+        where = f"`{shown_path(ds.root)}` ({ds.format})"
     else:
-        syn = {"domain": "urban", "sensor": "hdl64", "preset": "default", **(ds.get("synthetic") or {})}
+        syn = {"domain": "urban", "sensor": "hdl64", "preset": "default", **(ds.synthetic or {})}
         where = (f"synthetic {syn['domain']} world, {syn['sensor']}, preset {syn['preset']} "
                  f"(world version {WORLD_VERSION})")
-    frames = ds.get("frames")
+    frames = ds.frames
     if isinstance(frames, dict):
         span = "; ".join(f"{s}: frames [{a}, {b})" for s, (a, b) in frames.items())
     elif frames:
         span = f"frames [{frames[0]}, {frames[1]}) of each"
     else:
         span = "every scan"
-    return f"{where}; sequences {', '.join(ds['sequences'])}; {span}"
+    return f"{where}; sequences {', '.join(ds.sequences)}; {span}"
 
 
 def models_used(run_dir: Path) -> dict[str, dict[str, Any]]:
@@ -77,9 +75,9 @@ def models_used(run_dir: Path) -> dict[str, dict[str, Any]]:
     return found
 
 
-def suite_ref(suite: dict[str, Any], short: bool = False) -> str:
+def suite_ref(suite: Suite, short: bool = False) -> str:
     """``suites/NAME.toml`` (or ``NAME`` when ``short``) for the repository's suites, else the file's path."""
-    path = Path(suite["path"])
+    path = Path(suite.path)
     if path.parent.resolve() == suites_dir().resolve():
         return path.stem if short else f"suites/{path.name}"
     return str(path)
@@ -90,16 +88,16 @@ def suite_ref(suite: dict[str, Any], short: bool = False) -> str:
 CODE_LINE, MACHINE_LINE, DATE_LINE = BUILD_LINES = ("- code: git ", "- machine: ", "- date: ")
 
 
-def provenance_lines(suite: dict[str, Any], run_dir: Path, data: str | Path | None = None) -> list[str]:
+def provenance_lines(suite: Suite, run_dir: Path, data: str | Path | None = None) -> list[str]:
     versions = package_versions()
-    path = Path(suite["path"])
+    path = Path(suite.path)
     digest = hashlib.sha256(path.read_bytes()).hexdigest()[:12] if path.is_file() else "?"
-    ev = suite["evaluation"]
-    max_range = ev.get("max_range")
+    ev = suite.evaluation
+    max_range = ev.max_range
     lines = [
-        f"- suite: `{suite_ref(suite)}` ({suite['name']} version {suite['version']}, file sha256 {digest})",
+        f"- suite: `{suite_ref(suite)}` ({suite.name} version {suite.version}, file sha256 {digest})",
         f"- dataset: {dataset_text(suite, data)}",
-        f"- evaluation: points from {ev.get('min_range', 0)} m to "
+        f"- evaluation: points from {ev.min_range} m to "
         f"{'any range' if max_range in (None, float('inf')) else f'{max_range} m'} from the sensor",
     ]
     for name, m in models_used(run_dir).items():
@@ -113,11 +111,11 @@ def provenance_lines(suite: dict[str, Any], run_dir: Path, data: str | Path | No
     return lines
 
 
-def compared(board: pd.DataFrame, other: pd.DataFrame, spec: dict[str, Any]) -> pd.DataFrame:
+def compared(board: pd.DataFrame, other: pd.DataFrame, spec: Compare) -> pd.DataFrame:
     """``board`` with ``COLUMN_LABEL`` (the other suite's value of the same cell) and ``delta_COLUMN``."""
-    label = spec.get("label", "base")
+    label = spec.label
     board = board.copy()
-    for col in spec.get("columns", ["iou_final"]):
+    for col in spec.columns:
         values = dict(zip(other["cell"], other[col])) if col in other else {}
         board[f"{col}_{label}"] = [values.get(c) for c in board["cell"]]
         base = pd.to_numeric(board[f"{col}_{label}"], errors="coerce")
@@ -138,9 +136,9 @@ def with_interval_text(board: pd.DataFrame, columns: list[str]) -> pd.DataFrame:
     return shown
 
 
-def interval_lines(suite: dict[str, Any], board: pd.DataFrame, scans: SuiteScans | None) -> list[str]:
+def interval_lines(suite: Suite, board: pd.DataFrame, scans: SuiteScans | None) -> list[str]:
     """How the intervals were made, and the widest half-width among the non-oracle cells."""
-    boot = bootstrap_of(suite)
+    boot = suite.report.bootstrap
     if "iou_final_lo" not in board or not pd.to_numeric(board["iou_final_lo"], errors="coerce").notna().any():
         return ["- intervals: none (no per-scan counts)"]
     real = board[~board["oracle"].astype(bool)] if "oracle" in board else board
@@ -169,10 +167,10 @@ def revalidation_lines(board: pd.DataFrame) -> list[str]:
     return lines
 
 
-def paired_lines(board: pd.DataFrame, scans: SuiteScans | None, spec: dict[str, Any]) -> list[str]:
+def paired_lines(board: pd.DataFrame, scans: SuiteScans | None, spec: Paired) -> list[str]:
     """``[report] paired = { axis = "poses", reference = "file" }``: every cell against the cell that differs
     only in ``axis`` (set to ``reference``), as a paired difference of final IoU_MOS on the same scans."""
-    axis, reference = str(spec["axis"]), str(spec["reference"])
+    axis, reference = spec.axis, spec.reference
     pattern = re.compile(rf"(^|_){re.escape(axis)}=[^_]+")
     ok = set(board.loc[board["status"] == "ok", "cell"]) if "status" in board else set(board["cell"])
     rows = []
@@ -191,44 +189,44 @@ def paired_lines(board: pd.DataFrame, scans: SuiteScans | None, spec: dict[str, 
             "", "| cell | against | difference |", "|---|---|---|", *rows, ""]
 
 
-def write_suite_report(suite: dict[str, Any], board: pd.DataFrame, out: Path, run_dir: Path,
+def write_suite_report(suite: Suite, board: pd.DataFrame, out: Path, run_dir: Path,
                        compare_board: pd.DataFrame | None = None, data: str | Path | None = None,
                        scans: SuiteScans | None = None) -> list[Path]:
     """``NAME.csv``, ``NAME.md``, ``NAME.png`` (and ``NAME-sweep.png``) in ``out``."""
     report = check_report(suite)
-    stem = Path(suite["path"]).stem
+    stem = suite.stem
     out.mkdir(parents=True, exist_ok=True)
-    board = with_params(board, settings=sweep_keys(report.get("sweep")))  # the csv names what a sweep ran at
-    columns = list(report["columns"])
+    board = with_params(board, settings=sweep_keys(report.sweep))  # the csv names what a sweep ran at
+    columns = list(report.columns)
     columns += [] if "commit" in columns else ["commit"]  # every row says which code produced it
-    if compare_board is not None and report.get("compare"):
-        board = compared(board, compare_board, report["compare"])
-        label = report["compare"].get("label", "base")
-        for col in report["compare"].get("columns", ["iou_final"]):
+    if compare_board is not None and report.compare:
+        board = compared(board, compare_board, report.compare)
+        label = report.compare.label
+        for col in report.compare.columns:
             at = columns.index(col) + 1 if col in columns else len(columns)
             columns[at:at] = [f"{col}_{label}", f"delta_{col}"]
     written = [out / f"{stem}.csv", out / f"{stem}.md"]
     board.to_csv(written[0], index=False)
     figures = []
     if "iou_final" in board and pd.to_numeric(board["iou_final"], errors="coerce").notna().any():
-        bar = grid_bar_chart(board, out / f"{stem}.png", title=report["title"])
+        bar = grid_bar_chart(board, out / f"{stem}.png", title=report.title)
         figures += [bar] if bar else []
-    if report.get("sweep"):
-        figure = draw_sweep(board, dict(report["sweep"]), out / f"{stem}-sweep.png", report["title"])
+    if report.sweep:
+        figure = draw_sweep(board, report.sweep, out / f"{stem}-sweep.png", report.title)
         figures += [figure] if figure else []
     failed = int((board.get("status") != "ok").sum()) if "status" in board else 0
-    lines = [f"# {report['title']}", ""]
-    if report.get("paper"):
-        lines += [f"Reproduces: {report['paper']} of Mersch et al., RA-L 2022 (4DMOS), on this suite's data.", ""]
-    if suite.get("description"):
-        lines += [suite["description"], ""]
+    lines = [f"# {report.title}", ""]
+    if report.paper:
+        lines += [f"Reproduces: {report.paper} of Mersch et al., RA-L 2022 (4DMOS), on this suite's data.", ""]
+    if suite.description:
+        lines += [suite.description, ""]
     lines += provenance_lines(suite, run_dir, data)
     if "pose_source" in board:  # which poses the methods got (mos4d_bench.datasets.poses)
         lines.append(f"- poses: {'; '.join(sorted(set(board['pose_source'].dropna().astype(str)))) or 'none'}")
     lines += interval_lines(suite, board, scans)
     lines += revalidation_lines(board)
-    if (suite.get("report") or {}).get("split"):
-        lines.append(f"- split: {suite['report']['split']}")
+    if report.split:
+        lines.append(f"- split: {report.split}")
     lines += [f"- regenerate: `mos4d-bench leaderboard --suites {suite_ref(suite, short=True)}`", ""]
     if failed:
         lines += [f"**{failed} cell(s) failed, stale or not run** (the error column says why: e.g. weights not "
@@ -240,15 +238,15 @@ def write_suite_report(suite: dict[str, Any], board: pd.DataFrame, out: Path, ru
             if mark in shown:
                 flags = shown[mark].fillna(False).astype(bool)
                 shown["cell"] = [f"{c} ({mark})" if o else c for c, o in zip(shown["cell"], flags)]
-    if report["published"]:  # the paper's rows: after the ranked ones, unranked and marked
-        shown = with_published_rows(shown, report["published"])
+    if report.published:  # the paper's rows: after the ranked ones, unranked and marked
+        shown = with_published_rows(shown, report.published)
     lines.append(to_markdown(shown, [c for c in columns if c in shown]))
-    if report.get("paired"):
-        lines += paired_lines(board, scans, dict(report["paired"]))
-    if report["published"]:
-        lines += published_lines(board, report["published"]) + [""]
+    if report.paired:
+        lines += paired_lines(board, scans, report.paired)
+    if report.published:
+        lines += published_lines(board, report.published) + [""]
         written.append(out / f"{stem}-published.csv")
-        comparison(board, report["published"]).to_csv(written[-1], index=False)
+        comparison(board, report.published).to_csv(written[-1], index=False)
     lines += [f"![{stem}]({f.name})" for f in figures]
     text = "\n".join(lines).rstrip() + "\n"
     if not (written[1].is_file() and same_but_build(written[1].read_text(), text)):

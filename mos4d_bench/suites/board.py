@@ -14,6 +14,7 @@ from typing import Any
 
 import pandas as pd
 
+from mos4d_bench.suites.spec import Sweep
 from mos4d_bench.viz.plots import sweep_plot
 
 # Leaderboard columns, in order; missing ones are left out.
@@ -116,14 +117,14 @@ def ran_settings(board: pd.DataFrame) -> list[dict[str, Any]]:
     return [json.loads(s) if isinstance(s, str) and s else {} for s in board.get("settings", [None] * len(board))]
 
 
-def sweep_keys(sweep: dict[str, Any] | None) -> list[str]:
+def sweep_keys(sweep: Sweep | None) -> list[str]:
     """The parameters a ``[report] sweep`` plots: its ``x`` and its ``series``."""
-    return [sweep["x"], *sweep.get("series", [])] if sweep else []
+    return sweep.keys if sweep else []
 
 
-def draw_sweep(board: pd.DataFrame, sweep: dict[str, Any], path: Path, title: str) -> Path | None:
+def draw_sweep(board: pd.DataFrame, sweep: Sweep, path: Path, title: str) -> Path | None:
     """The figure of a ``[report] sweep`` (the paper's Fig. 4): ``y`` against ``x``, one line per
     combination of ``series``, each cell at the settings it ran at where its params do not name them."""
-    return sweep_plot(with_params(board, settings=sweep_keys(sweep)), x=f"param.{sweep['x']}",
-                      y=sweep.get("y", "iou_final"), series=[f"param.{k}" for k in sweep.get("series", [])],
-                      path=path, title=title, xlabel=sweep.get("xlabel", sweep["x"]), ylabel=sweep.get("ylabel"))
+    return sweep_plot(with_params(board, settings=sweep.keys), x=f"param.{sweep.x}", y=sweep.y,
+                      series=[f"param.{k}" for k in sweep.series], path=path, title=title, xlabel=sweep.xlabel,
+                      ylabel=sweep.ylabel)

@@ -1,53 +1,10 @@
-"""Suites: versioned TOML files naming a dataset, methods and a parameter grid; cells run in isolation.
+"""Suites: versioned TOML files naming a dataset, methods and a parameter grid, expanded into cells.
 
-Schema (``suites/NAME.toml``)::
-
-    name = "smoke"                 # required
-    version = 1                    # required; bump it when scoring or data change
-    description = "..."            # optional
-    include = "base.toml"          # optional: start from that file (relative to this one), override here
-
-    [dataset]
-    format = "semantickitti"       # a name in mos4d_bench.datasets.DATASETS
-    root = "data/kitti"            # relative to the working directory; or instead:
-    synthetic = { domain = "urban", sensor = "hdl64", preset = "tiny" }   # the cached synthetic default
-    sequences = ["08"]             # or a split of the synthetic benchmark: "train", "val", "test"
-    frames = [0, 100]              # optional (start, stop), stop exclusive; or per sequence:
-                                   # frames = { "02" = [22300, 24300], "03" = [3100, 3600] }
-    options = {}                   # optional reader keyword arguments
-    poses = "file"                 # optional pose source (mos4d_bench.datasets.poses); a list is a grid
-                                   # axis: every method runs with each, cells named NAME_poses=SOURCE
-
-    [evaluation]
-    min_range = 0.0                # metres from the sensor
-    max_range = 50.0               # points at or beyond do not count; inf by default
-
-    [run]
-    seed = 0
-    export_predictions = false
-    submission_zip = false         # with export_predictions: CELL/submission.zip for a benchmark server
-
-    [[methods]]                    # one entry per method
-    name = "random"
-    label = "random"               # optional: the cell name's prefix (default: name)
-    role = "baseline"              # optional: its part in the claims the suite serves (mos4d_bench.report.claims)
-    params = { seed = 0 }          # fixed parameters
-    grid = { p = [0.05, 0.1] }     # cartesian product over these; one cell per combination
-    optional_params = { cache = "{out}/cache" }   # passed only if the method's constructor takes them
-
-    [train.NAME]                   # a model the suite needs and the command that trains it;
-    method = "mos4d"               # methods use it as params = { weights = "{train.NAME}" }
-    ...                            # (schema and weight lookup: mos4d_bench.suites.models)
-
-    [report]                       # how `mos4d-bench leaderboard` shows the suite (mos4d_bench.report)
-    title = "Table I"
-    columns = ["cell", "iou_final", "iou_online", "latency_ms_p50"]
-
-Strings in ``params``, ``grid`` and ``optional_params`` may hold ``{train.NAME}`` (that model's
-weights file) and ``{out}`` (the suite's output folder).
-Tables merge key by key over an ``include``; ``methods`` replaces the included list.
-A cell is one method with one parameter set over all the suite's sequences; IoU is
-accumulated over their scans. Cells run in :mod:`mos4d_bench.suites.cells`.
+The file's schema is described in ``docs/suite-schema.md`` and checked by
+:mod:`mos4d_bench.suites.schema` (:func:`load_suite`), which gives a typed
+:class:`~mos4d_bench.suites.spec.Suite`. Here: finding a suite file, and :func:`expand_cells`,
+one :class:`~mos4d_bench.suites.spec.Cell` per method and parameter set over all the suite's
+sequences (IoU is accumulated over their scans). Cells run in :mod:`mos4d_bench.suites.cells`.
 """
 
 from __future__ import annotations
@@ -64,13 +21,11 @@ from mos4d_bench.datasets.synthetic import cached_root, default_root
 from mos4d_bench.method import method_class
 from mos4d_bench.suites.identity import cell_fingerprint
 from mos4d_bench.suites.models import substitute
-from mos4d_bench.suites.schema import SuiteError, parse_suite
-from mos4d_bench.suites.spec import Cell, CellData, Evaluation
+from mos4d_bench.suites.schema import SuiteError, load_suite
+from mos4d_bench.suites.spec import Cell, CellData, DatasetSpec, Suite
 
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib
+__all__ = ["SuiteError", "choose_cells", "chosen_models", "expand_cells", "find_suite", "load_suite", "models_of",
+           "resolve_root", "slug", "suites_dir"]
 
 
 def suites_dir() -> Path:
@@ -92,43 +47,6 @@ def find_suite(name: str | Path, folder: str | Path | None = None) -> Path:
     raise SuiteError(f"no suite {str(name)!r} (nor in {folder}; known: {known or 'none'})")
 
 
-def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    out = copy.deepcopy(base)
-    for key, value in over.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _merge(out[key], value)
-        else:
-            out[key] = copy.deepcopy(value)
-    return out
-
-
-def _read(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
-    path = path.resolve()
-    if path in chain:
-        raise SuiteError(f"{path}: include cycle ({' -> '.join(p.name for p in chain + (path,))})")
-    try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise SuiteError(f"{path}: no such suite file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SuiteError(f"{path}: not valid TOML ({exc})") from None
-    include = raw.pop("include", None)
-    if include is None:
-        return raw
-    return _merge(_read(path.parent / include, chain + (path,)), raw)
-
-
-def load_suite(path: str | Path) -> dict[str, Any]:
-    """Read a suite (resolving ``include``), check it, and fill in defaults."""
-    path = Path(path)
-    return parse_suite(_read(path), str(path), path=str(path.resolve())).to_dict()
-
-
-def check_suite(suite: dict[str, Any], where: str = "<suite>") -> dict[str, Any]:
-    """Check a suite given as a dict (the parsed TOML) and fill in defaults (:mod:`mos4d_bench.suites.schema`)."""
-    return parse_suite(suite, where).to_dict()
-
-
 def _accepted(method: str, names: dict[str, Any]) -> dict[str, Any]:
     """The optional parameters a method's constructor takes (all of them if it takes ``**kwargs``)."""
     try:
@@ -141,15 +59,15 @@ def _accepted(method: str, names: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in names.items() if k in params}
 
 
-def resolve_root(dataset: dict[str, Any], data: str | Path | None = None, build: bool = True) -> str:
+def resolve_root(dataset: DatasetSpec, data: str | Path | None = None, build: bool = True) -> str:
     """The dataset root: ``--data`` first, then ``root``, then the synthetic default (built once, cached;
     with ``build=False`` only its place in the cache, so that nothing is generated)."""
     if data is not None:
         return str(Path(data).resolve())
-    if dataset.get("root"):
-        return str(Path(dataset["root"]).expanduser().resolve())
-    if dataset.get("synthetic") is not None:
-        return str((default_root if build else cached_root)(**dataset["synthetic"]))
+    if dataset.root:
+        return str(Path(dataset.root).expanduser().resolve())
+    if dataset.synthetic is not None:
+        return str((default_root if build else cached_root)(**dataset.synthetic))
     raise SuiteError("[dataset] needs `root` or `synthetic` (or pass --data ROOT)")
 
 
@@ -158,44 +76,39 @@ def slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9._=+-]+", "-", text).strip("-")
 
 
-def expand_cells(suite: dict[str, Any], out: str | Path, data: str | Path | None = None,
-                 resolve: bool = True) -> list[Cell]:
-    """One :class:`~mos4d_bench.suites.spec.Cell` per method and grid combination (and pose source).
+def expand_cells(suite: Suite, out: str | Path, data: str | Path | None = None, resolve: bool = True) -> list[Cell]:
+    """One :class:`~mos4d_bench.suites.spec.Cell` per method, grid combination and pose source.
 
     ``resolve=False`` builds no synthetic world (its root is where the cache would hold it):
     enough to know the cells, their folders and fingerprints, as ``leaderboard --check`` and
     ``--gather-only`` do.
     """
     out = Path(out).resolve()
-    ds, ev, run = suite["dataset"], suite["evaluation"], suite["run"]
+    ds, run = suite.dataset, suite.run
     root = resolve_root(ds, data, build=resolve)
     # The pose source: absent (the format's own, and configs as before), one source, or a list (an axis).
-    pose_axis = ds.get("poses") if isinstance(ds.get("poses"), list) else [ds.get("poses")]
+    pose_axis = ds.pose_axis
     cells, seen = [], set()
-    for m, poses in itertools.product(suite["methods"], pose_axis):
-        grid = m.get("grid") or {}
-        keys = sorted(grid)
-        optional = _accepted(m["name"], m["optional_params"]) if m.get("optional_params") else {}
-        for combo in itertools.product(*(grid[k] for k in keys)):
+    for m, poses in itertools.product(suite.methods, pose_axis):
+        keys = sorted(m.grid)
+        optional = _accepted(m.name, m.optional_params) if m.optional_params else {}
+        for combo in itertools.product(*(m.grid[k] for k in keys)):
             varied = dict(zip(keys, combo))
             used: dict[str, Any] = {}
-            params = substitute({**optional, **(m.get("params") or {}), **varied}, suite, out, used)
+            params = substitute({**optional, **m.params, **varied}, suite, out, used)
             axis = [f"poses={poses}"] if len(pose_axis) > 1 else []
-            cid = slug("_".join([m.get("label") or m["name"], *(f"{k}={v}" for k, v in varied.items()), *axis]))
+            cid = slug("_".join([m.label or m.name, *(f"{k}={v}" for k, v in varied.items()), *axis]))
             if cid in seen:
-                raise SuiteError(f"{suite['path']}: two cells named {cid!r}; give one of the methods a `label`")
+                raise SuiteError(f"{suite.path}: two cells named {cid!r}; give one of the methods a `label`")
             seen.add(cid)
-            data_spec = CellData(format=ds.get("format"), sequences=copy.deepcopy(ds.get("sequences")),
-                                 frames=copy.deepcopy(ds.get("frames")), root=root,
-                                 options=copy.deepcopy(ds.get("options") or {}), poses=poses)
+            data_spec = CellData(format=ds.format, sequences=list(ds.sequences), frames=copy.deepcopy(ds.frames),
+                                 root=root, options=copy.deepcopy(ds.options), poses=poses)
             cells.append(Cell(
-                id=cid, dir=str(out / cid), method=m["name"], params=params, dataset=data_spec,
-                evaluation=Evaluation(ev["min_range"], ev["max_range"], tuple(ev)), seed=run["seed"],
-                export_predictions=bool(run["export_predictions"]), suite_name=suite["name"],
-                suite_version=suite["version"], role=m.get("role") or None,
-                models={name: status.record() for name, status in used.items()},
-                submission_zip=bool(run.get("submission_zip")),
-                fingerprint=cell_fingerprint(m["name"], ds.get("format"), params)))
+                id=cid, dir=str(out / cid), method=m.name, params=params, dataset=data_spec,
+                evaluation=suite.evaluation, seed=run.seed, export_predictions=run.export_predictions,
+                suite_name=suite.name, suite_version=suite.version, role=m.role,
+                models={name: status.record() for name, status in used.items()}, submission_zip=run.submission_zip,
+                fingerprint=cell_fingerprint(m.name, ds.format, params)))
     return cells
 
 
@@ -218,7 +131,7 @@ def models_of(cells: list[Cell]) -> list[str]:
     return list(dict.fromkeys(name for c in cells for name in c.models))
 
 
-def chosen_models(suite: dict[str, Any], out: str | Path, data: str | Path | None,
+def chosen_models(suite: Suite, out: str | Path, data: str | Path | None,
                   patterns: list[str] | None) -> list[str] | None:
     """The models the cells matching ``patterns`` use (checking the patterns first, building no world);
     None, meaning every model the suite uses, without patterns."""

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -19,13 +18,7 @@ import pandas as pd
 from mos4d_bench.scoring.bootstrap import Bootstrap, interval, paired_difference, resample_weights
 from mos4d_bench.suites.files import slug
 from mos4d_bench.suites.restore import RESTORED_COUNTS
-from mos4d_bench.suites.spec import Cell
-
-
-def bootstrap_of(suite: dict[str, Any]) -> Bootstrap:
-    """The suite's ``[report] bootstrap = {block, resamples, seed}``, else the defaults."""
-    spec = (suite.get("report") or {}).get("bootstrap") or {}
-    return Bootstrap(**{k: spec[k] for k in ("block", "resamples", "level", "seed") if k in spec})
+from mos4d_bench.suites.spec import Cell, Suite
 
 
 def scan_counts(cell_dir: str | Path, sequences: list[str]) -> pd.DataFrame | None:
@@ -119,18 +112,18 @@ COUNT_COLUMNS = ("sequence", "scan_index", "tp_final", "union_final", "tp_online
 EXACT_COLUMNS = ("n_points", "fp_final", "fn_final", "fp_online", "fn_online")
 
 
-def read_scans(suite: dict[str, Any], path: str | Path) -> SuiteScans:
+def read_scans(suite: Suite, path: str | Path) -> SuiteScans:
     """The :class:`SuiteScans` a committed ``NAME.scans.csv.gz`` holds (same resamples as when it was written)."""
-    scans = SuiteScans(list(suite["dataset"]["sequences"]), bootstrap_of(suite))
+    scans = SuiteScans(list(suite.dataset.sequences), suite.report.bootstrap)
     table = pd.read_csv(path, dtype={"sequence": str, "cell": str})
     for cell, frame in table.groupby("cell", sort=False):
         scans.add_counts(str(cell), frame)
     return scans
 
 
-def suite_scans(suite: dict[str, Any], cells: list[Cell], ok: set[str]) -> SuiteScans:
-    """The per-scan counts of the suite's cells whose ids are in ``ok``."""
-    scans = SuiteScans(list(suite["dataset"]["sequences"]), bootstrap_of(suite))
+def suite_scans(suite: Suite, cells: list[Cell], ok: set[str]) -> SuiteScans:
+    """The per-scan counts of the suite's cells whose ids are in ``ok`` (intervals: its ``[report] bootstrap``)."""
+    scans = SuiteScans(list(suite.dataset.sequences), suite.report.bootstrap)
     for cell in cells:
         if cell.id in ok:
             scans.add(cell.id, cell.dir)

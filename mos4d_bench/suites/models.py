@@ -1,26 +1,8 @@
 """Models a suite needs: ``[train.NAME]`` sections, ``{train.NAME}`` references, training what is missing.
 
-A suite names the command that makes each model it uses, so that it runs from nothing to a
-table (``mos4d-bench suite FILE --train-missing``)::
-
-    [train.mos4d-urban]
-    method = "mos4d"                 # a method with a trainer (its class's `trainer` attribute)
-    data = "default"                 # --data: a root, or a synthetic name (default, urban, park, park-vlp16)
-    format = "synthetic"             # --format
-    poses = "kiss-icp"               # --poses (optional: the format's own)
-    train = ["00", "01", "02", "03"] # --train
-    val = ["08"]                     # --val
-    out = "runs/train/mos4d-urban"   # --out, relative to the working directory (as for the command)
-    seed = 0                         # --seed
-    epochs = 100                     # --epochs (optional: the trainer's default)
-    params = { n_scans = 5 }         # --param k=v, one per key
-    shipped = "mos4d_urban.pt"       # optional: weights that ship with the method (a file name in the
-                                     # method module's WEIGHTS_DIR, or a path), used when OUT has none;
-                                     # a model folder (semantic-movable's "salsanext_semantic_urban") too
-
-    [[methods]]
-    name = "mos4d"
-    params = { weights = "{train.mos4d-urban}" }
+A suite names the command that makes each model it uses (a :class:`~mos4d_bench.suites.spec.ModelSpec`,
+its ``[train.NAME]`` section: ``docs/suite-schema.md``), so that it runs from nothing to a table
+(``mos4d-bench suite FILE --train-missing``).
 
 ``{train.NAME}`` in a method's ``params``, ``grid`` or ``optional_params`` becomes the weights file,
 first found of:
@@ -54,7 +36,7 @@ from typing import Any
 
 from mos4d_bench.method import method_class
 from mos4d_bench.provenance import file_sha256
-from mos4d_bench.suites.spec import REF, Cell
+from mos4d_bench.suites.spec import REF, Cell, ModelSpec, Suite, referenced
 from mos4d_bench.training import TrainConfig, trainer
 from mos4d_bench.training.ship import shipped_source_sha256
 from mos4d_bench.weights import zoo_path
@@ -101,53 +83,27 @@ def present(path: Path) -> bool:
     return path.is_file() or (path.is_dir() and any(p.is_file() for p in path.iterdir()))
 
 
-def referenced(suite: dict[str, Any]) -> list[str]:
-    """The ``[train]`` names the suite's methods use, in order of first use."""
-    found: list[str] = []
-    for m in suite.get("methods") or []:
-        for part in (m.get("params"), m.get("grid"), m.get("optional_params")):
-            for text in _strings(part):
-                for name in REF.findall(text):
-                    if name not in found:
-                        found.append(name)
-    return found
-
-
-def _strings(value: Any):
-    if isinstance(value, str):
-        yield value
-    elif isinstance(value, dict):
-        for v in value.values():
-            yield from _strings(v)
-    elif isinstance(value, list):
-        for v in value:
-            yield from _strings(v)
-
-
-def train_config(section: dict[str, Any], resume: bool = False):
+def train_config(model: ModelSpec, resume: bool = False) -> TrainConfig:
     """The :class:`~mos4d_bench.training.TrainConfig` of a ``[train.NAME]`` section."""
-    return TrainConfig(method=section["method"], data=Path(str(section["data"])),
-                       train=[str(s) for s in section["train"]], val=[str(s) for s in section["val"]],
-                       out=Path(section["out"]), seed=int(section.get("seed", 0)),
-                       resume=resume, epochs=section.get("epochs"), format=section.get("format", "semantickitti"),
-                       params=dict(section.get("params") or {}), poses=str(section.get("poses", "file")))
+    return TrainConfig(method=model.method, data=Path(model.data), train=list(model.train), val=list(model.val),
+                       out=Path(model.out), seed=model.seed, resume=resume, epochs=model.epochs, format=model.format,
+                       params=dict(model.params), poses=model.poses)
 
 
-def command(section: dict[str, Any]) -> str:
+def command(model: ModelSpec) -> str:
     """The ``mos4d-bench train ...`` command line of a section."""
-    return train_config(section).command()
+    return train_config(model).command()
 
 
-def _shipped_path(section: dict[str, Any]) -> Path | None:
-    shipped = section.get("shipped")
-    if not shipped:
+def _shipped_path(model: ModelSpec) -> Path | None:
+    if not model.shipped:
         return None
-    path = Path(shipped).expanduser()
+    path = Path(model.shipped).expanduser()
     if path.is_absolute():
         return path
     if len(path.parts) == 1:  # a file name: look in the method's weights folder
         try:
-            weights_dir = getattr(sys.modules[method_class(section["method"]).__module__], "WEIGHTS_DIR", None)
+            weights_dir = getattr(sys.modules[method_class(model.method).__module__], "WEIGHTS_DIR", None)
         except (ValueError, ImportError):
             weights_dir = None
         if weights_dir is not None:  # the zoo's DIR/NAME/NAME.pt, or where a file not yet shipped would go
@@ -162,15 +118,20 @@ def _finished(out: Path) -> bool:
         return False
 
 
-def model_status(suite: dict[str, Any], name: str) -> ModelStatus:
-    """Find the weights of ``[train.NAME]`` (see the module docstring for the order)."""
-    section = (suite.get("train") or {}).get(name)
-    if section is None:
-        raise ModelError(f"{suite.get('path', '<suite>')}: no [train.{name}] section")
-    out = Path(section["out"]).expanduser().resolve()
+def model_of(suite: Suite, name: str) -> ModelSpec:
+    """The suite's ``[train.NAME]`` section."""
+    if name not in suite.train:
+        raise ModelError(f"{suite.path}: no [train.{name}] section")
+    return suite.train[name]
+
+
+def model_status(model: ModelSpec) -> ModelStatus:
+    """Find the weights of a ``[train.NAME]`` model (see the module docstring for the order)."""
+    name = model.name
+    out = Path(model.out).expanduser().resolve()
     best = out / "best.pt"
-    shipped = _shipped_path(section)
-    cmd = command(section)
+    shipped = _shipped_path(model)
+    cmd = command(model)
     shipped_present = shipped is not None and present(shipped)
     if best.is_file() and _finished(out):
         if shipped_present and shipped_source_sha256(shipped) == file_sha256(best):
@@ -183,7 +144,7 @@ def model_status(suite: dict[str, Any], name: str) -> ModelStatus:
     return ModelStatus(name, best, "missing", cmd)
 
 
-def substitute(value: Any, suite: dict[str, Any], out: Path, used: dict[str, ModelStatus]) -> Any:
+def substitute(value: Any, suite: Suite, out: Path, used: dict[str, ModelStatus]) -> Any:
     """``value`` with ``{train.NAME}`` and ``{out}`` replaced; models used are added to ``used``."""
     if isinstance(value, dict):
         return {k: substitute(v, suite, out, used) for k, v in value.items()}
@@ -195,7 +156,7 @@ def substitute(value: Any, suite: dict[str, Any], out: Path, used: dict[str, Mod
     def weights(match: re.Match) -> str:
         name = match.group(1)
         if name not in used:
-            used[name] = model_status(suite, name)
+            used[name] = model_status(model_of(suite, name))
             if used[name].source == "partial":
                 warnings.warn(f"model {name!r}: {used[name].weights} comes from an unfinished training run",
                               stacklevel=2)
@@ -219,7 +180,7 @@ def shown_path(path: str | Path) -> str:
         return str(path)
 
 
-def train_missing(suite: dict[str, Any], names: list[str] | None = None, include_partial: bool = True,
+def train_missing(suite: Suite, names: list[str] | None = None, include_partial: bool = True,
                   echo: Callable[[str], None] = print) -> list[ModelStatus]:
     """Run the training command of every referenced model that has no usable weights.
 
@@ -230,14 +191,14 @@ def train_missing(suite: dict[str, Any], names: list[str] | None = None, include
         The statuses after training, one per model.
     """
     statuses = []
-    for name in names if names is not None else referenced(suite):
-        status = model_status(suite, name)
+    for name in names if names is not None else referenced(suite.methods):
+        model = model_of(suite, name)
+        status = model_status(model)
         todo = status.source == "missing" or (include_partial and status.source == "partial")
-        section = suite["train"][name]
         while todo:
             echo(f"training {name}: {status.command}")
-            card = trainer(section["method"])(train_config(section, resume=True))
-            status = model_status(suite, name)
+            card = trainer(model.method)(train_config(model, resume=True))
+            status = model_status(model)
             todo = not card.get("finished", True) or status.source == "missing"
             if status.source == "missing" and card.get("finished", True):
                 raise ModelError(f"training {name} finished without writing {status.weights}")

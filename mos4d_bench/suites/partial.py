@@ -23,6 +23,7 @@ from mos4d_bench.results import read_json, to_jsonable, write_json
 from mos4d_bench.suites.cells import PARTIAL, sequence_dir, sequence_finished, shown_params
 from mos4d_bench.suites.files import expand_cells, slug
 from mos4d_bench.suites.restore import comparable
+from mos4d_bench.suites.spec import Suite
 
 SUFFIX = ".partial"  # OUT/NAME.partial/
 
@@ -43,12 +44,12 @@ def _write_gz(path: Path, record: dict[str, Any]) -> None:
         path.write_bytes(data)
 
 
-def write_partial(suite: dict[str, Any], board_status: dict[str, str], runs: str | Path, out: str | Path) -> int:
+def write_partial(suite: Suite, board_status: dict[str, str], runs: str | Path, out: str | Path) -> int:
     """Add the finished sequences in ``runs`` of ``suite``'s partial cells to its ledger; returns how many
     sequences the ledger holds. A finished cell's files go (its row holds it now), and a removed cell's;
     others stay, those of other code included (never taken back, and replaced when their sequence runs
     again), so a build that did not run a cell's sequences loses none of them."""
-    folder = ledger_dir(out, Path(suite["path"]).stem)
+    folder = ledger_dir(out, suite.stem)
     cells = expand_cells(suite, runs, resolve=False)
     for cell in cells:
         status = str(board_status.get(cell.id, ""))
@@ -80,10 +81,10 @@ def write_partial(suite: dict[str, Any], board_status: dict[str, str], runs: str
     return held
 
 
-def restore_partial(suite: dict[str, Any], runs: str | Path, out: str | Path, data: str | Path | None = None) -> int:
+def restore_partial(suite: Suite, runs: str | Path, out: str | Path, data: str | Path | None = None) -> int:
     """Write into ``runs`` every committed sequence of ``suite`` whose cell has the fingerprint and parameters
     the current code gives it and whose folder there is not finished yet; returns how many."""
-    folder = ledger_dir(out, Path(suite["path"]).stem)
+    folder = ledger_dir(out, suite.stem)
     if not folder.is_dir():
         return 0
     restored = 0

@@ -23,7 +23,7 @@ import pandas as pd
 
 from mos4d_bench.results import write_json
 from mos4d_bench.suites.files import expand_cells
-from mos4d_bench.suites.spec import Cell
+from mos4d_bench.suites.spec import Cell, Suite
 
 RESTORED_COUNTS = "counts.csv.gz"  # a restored cell's per-scan counts (intervals.COUNT_COLUMNS)
 # Columns of a table that are not a cell's own figures: its identity, or derived when the table is written.
@@ -112,14 +112,14 @@ def write_restored(cell: Cell, committed: Committed, figures: dict[str, Any] | N
     return folder
 
 
-def restore_cells(suite: dict[str, Any], runs: str | Path, table: str | Path, scans: str | Path,
+def restore_cells(suite: Suite, runs: str | Path, table: str | Path, scans: str | Path,
                   data: str | Path | None = None) -> list[str]:
     """Write a restored folder in ``runs`` for every cell of ``suite`` with no folder there whose committed
     row in ``table`` (with its counts in ``scans``) is current; returns their ids."""
     if not Path(table).is_file() or not Path(scans).is_file():
         return []
     committed = Committed.read(table, scans)
-    sequences = list(suite["dataset"]["sequences"])
+    sequences = list(suite.dataset.sequences)
     restored = []
     for cell in expand_cells(suite, runs, data, resolve=False):
         if cell.folder.exists() or not restorable(cell, committed.rows.get(cell.id), committed.counts.get(cell.id),

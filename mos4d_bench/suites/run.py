@@ -13,10 +13,10 @@ from mos4d_bench.results import write_json
 from mos4d_bench.suites import cells as cells_mod
 from mos4d_bench.suites.backends import CellOps, make_backend
 from mos4d_bench.suites.board import draw_sweep, leaderboard, write_leaderboard
-from mos4d_bench.suites.files import check_suite, choose_cells, chosen_models, expand_cells, load_suite
+from mos4d_bench.suites.files import choose_cells, chosen_models, expand_cells, load_suite
 from mos4d_bench.suites.intervals import add_intervals, suite_scans
 from mos4d_bench.suites.models import train_missing as train_models
-from mos4d_bench.suites.spec import Cell
+from mos4d_bench.suites.spec import Cell, Suite
 from mos4d_bench.viz.plots import grid_bar_chart
 
 
@@ -28,7 +28,7 @@ def cell_ops() -> CellOps:
                    sequence_finished=c.sequence_finished, sequence_dir=c.sequence_dir)
 
 
-def run_suite(suite: str | Path | dict[str, Any], out: str | Path, data: str | Path | None = None, jobs: int = 1,
+def run_suite(suite: str | Path | Suite, out: str | Path, data: str | Path | None = None, jobs: int = 1,
               on_cell: Callable[[Cell, Path, int, int], None] | None = None, logger: Any = None,
               log_runs: bool = False, force: bool = False, backend: Any = "local", address: str | None = None,
               train_missing: bool = False, only: list[str] | None = None,
@@ -36,7 +36,8 @@ def run_suite(suite: str | Path | dict[str, Any], out: str | Path, data: str | P
     """Run every unfinished cell of a suite and write ``leaderboard.csv`` / ``.md`` / ``.png`` in ``out``.
 
     Args:
-        suite: a suite file or an already loaded suite.
+        suite: a suite file, or a suite loaded (:func:`~mos4d_bench.suites.files.load_suite`) or made from a
+            table (:func:`~mos4d_bench.suites.schema.parse_suite`).
         out: the suite's output folder (one sub-folder per cell).
         data: overrides the suite's dataset root.
         jobs: cells run in a pool of this many processes (1: in this process).
@@ -57,14 +58,14 @@ def run_suite(suite: str | Path | dict[str, Any], out: str | Path, data: str | P
     Returns:
         The leaderboard (also written), one row per cell, sorted by final IoU.
     """
-    suite = load_suite(suite) if not isinstance(suite, dict) else check_suite(suite)
+    suite = suite if isinstance(suite, Suite) else load_suite(suite)
     out = Path(out)
     if train_missing:
         train_models(suite, names=chosen_models(suite, out, data, only))
     cells = expand_cells(suite, out, data)
     chosen_ids = {c.id for c in choose_cells(cells, only)}
-    write_json(out / "suite.json", {"suite": suite, "cells": [c.id for c in cells],
-                                    "provenance": provenance(suite["run"]["seed"])})
+    write_json(out / "suite.json", {"suite": suite.to_dict(), "cells": [c.id for c in cells],
+                                    "provenance": provenance(suite.run.seed)})
     done = [] if force else [c for c in cells if cells_mod.cell_finished(c)]
     todo = [c for c in cells if c not in done and c.id in chosen_ids]
     count = len(done)
@@ -81,34 +82,31 @@ def run_suite(suite: str | Path | dict[str, Any], out: str | Path, data: str | P
     if isinstance(backend, str):
         backend = make_backend(backend, jobs=jobs, address=address, logger=logger if log_runs else None)
     if sequences is not None:
-        unknown = sorted(set(sequences) - set(suite["dataset"]["sequences"]))
+        unknown = sorted(set(sequences) - set(suite.dataset.sequences))
         if unknown:
-            raise ValueError(f"--sequences {', '.join(unknown)}: not sequences of suite {suite['name']} "
-                             f"({', '.join(suite['dataset']['sequences'])})")
+            raise ValueError(f"--sequences {', '.join(unknown)}: not sequences of suite {suite.name} "
+                             f"({', '.join(suite.dataset.sequences)})")
     backend.run(todo, force, done_one, cell_ops(), sequences=sequences)
     board = suite_board(suite, cells)
-    title = f"{suite['name']} v{suite['version']}"
-    write_leaderboard(board, out, title=title)
-    grid_bar_chart(board, out / "leaderboard.png", title=f"{title}: final IoU_MOS")
-    sweep = (suite.get("report") or {}).get("sweep")
-    if sweep:  # e.g. the prior sweep's figure: one line per window variant
-        draw_sweep(board, sweep, out / "sweep.png", title)
+    write_leaderboard(board, out, title=suite.title)
+    grid_bar_chart(board, out / "leaderboard.png", title=f"{suite.title}: final IoU_MOS")
+    if suite.report.sweep:  # e.g. the prior sweep's figure: one line per window variant
+        draw_sweep(board, suite.report.sweep, out / "sweep.png", suite.title)
     if logger is not None:
         ok = board[board["status"] == "ok"]
         logger.log_grid(list(ok["cell"]), [float(v) for v in ok["iou_final"]])
     return board
 
 
-def suite_board(suite: dict[str, Any], cells: list[Cell]) -> pd.DataFrame:
+def suite_board(suite: Suite, cells: list[Cell]) -> pd.DataFrame:
     """The suite's table as its cell folders hold it now: ok, stale, failed or not run; intervals on the ok ones."""
     board = leaderboard([cells_mod.cell_row(c) for c in cells])
     ok = set(board.loc[board["status"] == "ok", "cell"]) if "status" in board else set()
     return add_intervals(board, suite_scans(suite, cells, ok))
 
 
-def gather_suite(suite: dict[str, Any], out: str | Path, data: str | Path | None = None) -> pd.DataFrame | None:
+def gather_suite(suite: Suite, out: str | Path, data: str | Path | None = None) -> pd.DataFrame | None:
     """The table of a suite run earlier into ``out``, without running anything (None when nothing ran there)."""
-    suite = check_suite(suite) if "path" not in suite else suite
     cells = expand_cells(suite, out, data, resolve=False)
     if not any(c.folder.is_dir() for c in cells):
         return None

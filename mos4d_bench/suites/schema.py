@@ -1,13 +1,15 @@
-"""The suite schema, checked: a suite's table (its TOML, ``include`` resolved) made into a
+"""The suite schema, checked: a suite file read (``include`` resolved) and made into a
 :class:`~mos4d_bench.suites.spec.Suite`, every key known, every default filled, here and nowhere else.
 
 ``docs/suite-schema.md`` describes the schema these functions check. A bad file fails when it is
-loaded, with a :class:`SuiteError` naming the file and the key, before anything runs.
+loaded (:func:`load_suite`), with a :class:`SuiteError` naming the file and the key, before anything
+runs; :func:`parse_suite` checks a table made in code the same way.
 """
 
 from __future__ import annotations
 
 import copy
+from pathlib import Path
 from typing import Any
 
 from mos4d_bench.datasets.synthetic import SPLITS
@@ -26,6 +28,11 @@ from mos4d_bench.suites.spec import (
     Sweep,
     referenced,
 )
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
 
 TOP_KEYS = {"name", "version", "description", "include", "dataset", "evaluation", "run", "methods", "path",
             "train", "report"}
@@ -195,3 +202,35 @@ def parse_suite(table: dict[str, Any], where: str = "<suite>", path: str | None 
                              submission_zip=bool(run.get("submission_zip"))),
                  methods=methods, train=train, report=report, description=table.get("description"),
                  table=copy.deepcopy(table))  # apart from the specs' own values: neither changes the other
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    out = copy.deepcopy(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def _read(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
+    path = path.resolve()
+    if path in chain:
+        raise SuiteError(f"{path}: include cycle ({' -> '.join(p.name for p in chain + (path,))})")
+    try:
+        raw = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise SuiteError(f"{path}: no such suite file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise SuiteError(f"{path}: not valid TOML ({exc})") from None
+    include = raw.pop("include", None)
+    if include is None:
+        return raw
+    return _merge(_read(path.parent / include, chain + (path,)), raw)
+
+
+def load_suite(path: str | Path) -> Suite:
+    """Read a suite file (resolving ``include``), check it, and fill in its defaults."""
+    path = Path(path)
+    return parse_suite(_read(path), str(path), path=str(path.resolve()))

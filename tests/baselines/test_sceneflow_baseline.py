@@ -99,7 +99,6 @@ def test_the_v_th_sweep_is_on_validation_data_over_the_test_range():
     """v_th is chosen on the validation sequence, never a test one, and scored as the test suites score."""
     from pathlib import Path
 
-    from mos4d_bench.datasets.synthetic import SPLITS
     from mos4d_bench.suites import expand_cells, load_suite
 
     suites = Path(__file__).resolve().parents[2] / "suites"
@@ -109,8 +108,7 @@ def test_the_v_th_sweep_is_on_validation_data_over_the_test_range():
     assert SceneFlowMethod().v_th in {c.params["v_th"] for c in cells}  # the default is one of the choices
     for name in ("synthetic-benchmark-v2", "sensor-shift-v2", "synthetic-generalization-v2", "pose-source-v2"):
         test = load_suite(suites / f"{name}.toml")
-        assert test["evaluation"] == sweep["evaluation"], name
-        sequences = test["dataset"]["sequences"]
-        sequences = SPLITS[sequences] if isinstance(sequences, str) else sequences  # a split's name
-        assert sequences and not set(sequences) & set(sweep["dataset"]["sequences"]), name
-    assert sweep["dataset"]["sequences"] == ["08"] and sweep["dataset"]["synthetic"]["domain"] == "urban"
+        assert test.evaluation == sweep.evaluation, name
+        sequences = test.dataset.sequences  # a split's name is its sequences
+        assert sequences and not set(sequences) & set(sweep.dataset.sequences), name
+    assert sweep.dataset.sequences == ["08"] and sweep.dataset.synthetic["domain"] == "urban"

@@ -262,35 +262,36 @@ def test_a_shipped_model_folder_is_what_the_models_file_finds(trained, tmp_path)
     from mos4d_bench.suites import load_suite
     from mos4d_bench.suites.identity import folder_sha256
     from mos4d_bench.suites.models import _shipped_path, model_status
+    from mos4d_bench.suites.schema import parse_model
 
     out, _ = trained
     folder = tmp_path / "salsanext_semantic_toy"
     ship(out, folder, half=True)
     section = {"method": "semantic-movable", "data": "d", "train": ["00"], "val": ["01"],
                "out": str(tmp_path / "never-trained"), "shipped": str(folder)}
-    status = model_status({"train": {"toy": section}}, "toy")
+    status = model_status(parse_model("toy", section))
     assert status.source == "shipped" and status.weights == folder
     assert status.record()["sha256"] == folder_sha256(folder)
     (folder / "SalsaNext_valid_best").unlink()
     for name in ("arch_cfg.yaml", "data_cfg.yaml", "model_card.md", "model_card.json", "curves.csv", "curves.png"):
         (folder / name).unlink(missing_ok=True)
-    assert model_status({"train": {"toy": section}}, "toy").source == "missing"  # an empty folder is no model
+    assert model_status(parse_model("toy", section)).source == "missing"  # an empty folder is no model
 
     suite = load_suite(Path(__file__).resolve().parents[2] / "suites" / "synthetic-benchmark-v2.toml")
-    entry = suite["train"]["semantic-urban"]
+    entry = suite.train["semantic-urban"]
     assert _shipped_path(entry) == WEIGHTS_DIR / "salsanext_semantic_urban"
     assert WEIGHTS_DIR == LMNET_WEIGHTS_DIR  # baselines/weights/, beside lmnet_urban.pt
-    assert (entry["method"], entry["data"], entry["format"], entry["train"], entry["val"], entry["seed"]) == \
+    assert (entry.method, entry.data, entry.format, entry.train, entry.val, entry.seed) == \
         ("semantic-movable", "default", "synthetic", ["00", "01", "02", "03"], ["08"], 0)
-    assert entry["out"] == "runs/train/semantic-urban"
+    assert entry.out == "runs/train/semantic-urban"
     # The entry is what made the shipped model: its card (written by the trainer) ran these params.
     import json
 
     card = json.loads((WEIGHTS_DIR / "salsanext_semantic_urban" / "model_card.json").read_text())
     ran = card["sittings"][0]["params"]
-    assert all(ran[k] == v for k, v in entry["params"].items()), (entry["params"], ran)
-    assert card["epochs"] == entry["epochs"] and card["finished"]
-    assert set(entry["params"]) <= set(semantic_train.DEFAULTS)
+    assert all(ran[k] == v for k, v in entry.params.items()), (entry.params, ran)
+    assert card["epochs"] == entry.epochs and card["finished"]
+    assert set(entry.params) <= set(semantic_train.DEFAULTS)
 
 
 @pytest.mark.cuda

@@ -9,7 +9,7 @@ from typer.testing import CliRunner
 from mos4d_bench.cli import app
 from mos4d_bench.results import per_scan, read_json, sequence_lengths
 from mos4d_bench.scoring.bootstrap import Bootstrap, interval, resample_weights
-from mos4d_bench.suites import run_suite
+from mos4d_bench.suites import parse_suite, run_suite
 from mos4d_bench.testing import write_toy_sequence
 
 
@@ -19,10 +19,11 @@ def suite_out(tmp_path_factory):
     root = tmp / "data"
     write_toy_sequence(root, "00", n_scans=9, n_points=300)
     write_toy_sequence(root, "01", n_scans=7, n_points=250, seed=4)
-    suite = {"name": "compare-toy", "version": 1, "dataset": {"root": str(root), "sequences": ["01", "00"]},
-             "evaluation": {"max_range": 40.0},
-             "methods": [{"name": "random", "params": {"seed": 1}, "grid": {"p": [0.2, 0.6]}}, {"name": "oracle"},
-                         {"name": "static"}]}
+    suite = parse_suite({
+        "name": "compare-toy", "version": 1, "dataset": {"root": str(root), "sequences": ["01", "00"]},
+        "evaluation": {"max_range": 40.0},
+        "methods": [{"name": "random", "params": {"seed": 1}, "grid": {"p": [0.2, 0.6]}}, {"name": "oracle"},
+                    {"name": "static"}]})
     run_suite(suite, tmp / "out")
     return tmp
 

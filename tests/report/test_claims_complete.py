@@ -4,6 +4,7 @@ claim while another test suite serving it is complete (the large Table I while i
 import pandas as pd
 
 from mos4d_bench.report.claims import Evidence, _suite_for, complete
+from mos4d_bench.suites.spec import ReportSpec
 
 
 def board(statuses: dict[str, str]) -> pd.DataFrame:
@@ -13,7 +14,7 @@ def board(statuses: dict[str, str]) -> pd.DataFrame:
 
 
 def test_an_incomplete_suite_gives_way_to_a_complete_one():
-    suite = {"report": {"claims": ["state-of-the-art"], "split": "test"}}
+    suite = ReportSpec(claims=["state-of-the-art"], split="test")
     large = board({"sceneflow": "ok", "mos4d": "partial 3/48 sequences"})
     small = board({"sceneflow": "ok", "mos4d": "ok"})
     assert not complete(large) and complete(small)

@@ -102,5 +102,5 @@ def test_committed_goldens_cover_every_cell_of_the_ci_suite(tmp_path):
     root = write_toy_sequence(tmp_path / "toy", "08", n_scans=2, n_points=50)  # ids only: no tiny world needed
     ids = {c.id for c in expand_cells(suite, tmp_path / "out", data=root)}
     assert set(golden["cells"]) == ids
-    assert golden["suite_version"] == suite["version"] and golden["history"] and golden["history"][0]["reason"]
+    assert golden["suite_version"] == suite.version and golden["history"] and golden["history"][0]["reason"]
     assert golden["tolerance"]["default"]["abs"] == 1e-6

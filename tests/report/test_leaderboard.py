@@ -7,7 +7,7 @@ from typer.testing import CliRunner
 
 from mos4d_bench.cli import app
 from mos4d_bench.scoring.submission import check_submission_zip
-from mos4d_bench.suites import run_suite
+from mos4d_bench.suites import parse_suite, run_suite
 from mos4d_bench.testing import write_toy_sequence
 
 SWEEP = """
@@ -150,9 +150,9 @@ def test_submission_zip_is_laid_out_for_the_server(tmp_path):
     root = tmp_path / "data"
     write_toy_sequence(root, "11", n_scans=3, n_points=120)
     write_toy_sequence(root, "12", n_scans=2, n_points=100, seed=5)
-    suite = {"name": "sub", "version": 1, "dataset": {"root": str(root), "sequences": ["11", "12"]},
-             "run": {"export_predictions": True, "submission_zip": True},
-             "methods": [{"name": "random", "params": {"p": 0.3}}]}
+    suite = parse_suite({"name": "sub", "version": 1, "dataset": {"root": str(root), "sequences": ["11", "12"]},
+                         "run": {"export_predictions": True, "submission_zip": True},
+                         "methods": [{"name": "random", "params": {"p": 0.3}}]})
     run_suite(suite, tmp_path / "out")
     path = tmp_path / "out" / "random" / "submission.zip"
     assert check_submission_zip(path, root, ["11", "12"]) == []

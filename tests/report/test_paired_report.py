@@ -11,6 +11,7 @@ from mos4d_bench.report.suite_report import paired_lines, write_suite_report
 from mos4d_bench.scoring.bootstrap import Bootstrap
 from mos4d_bench.suites import load_suite
 from mos4d_bench.suites.intervals import SuiteScans
+from mos4d_bench.suites.spec import Paired
 
 SUITES = Path(__file__).resolve().parents[2] / "suites"
 
@@ -29,12 +30,12 @@ def test_paired_lines_pair_cells_by_axis_and_give_the_exact_difference():
     scans.add_counts("sceneflow_poses=file", counts(np.full(n, 3), np.full(n, 10)))
     board = pd.DataFrame({"cell": ["mos4d_poses=file", "mos4d_poses=kiss-icp", "sceneflow_poses=file",
                                    "sceneflow_poses=odometry"], "status": ["ok", "ok", "ok", "failed"]})
-    lines = paired_lines(board, scans, {"axis": "poses", "reference": "file"})
+    lines = paired_lines(board, scans, Paired(axis="poses", reference="file"))
     rows = [ln for ln in lines if ln.startswith("| mos4d") or ln.startswith("| scene")]
     # Every scan loses one of ten true positives: exactly -0.1 on every resample.
     assert rows == ["| mos4d_poses=kiss-icp | mos4d_poses=file | -0.1000 [-0.1000, -0.1000] |"]
     assert any("Paired differences to poses = file" in ln for ln in lines)
-    assert paired_lines(board, scans, {"axis": "prior", "reference": "0.25"}) == []  # no such axis: nothing
+    assert paired_lines(board, scans, Paired(axis="prior", reference="0.25")) == []  # no such axis: nothing
 
 
 def test_a_table_whose_rows_did_not_change_keeps_its_file(tmp_path, monkeypatch):

@@ -8,6 +8,7 @@ import pandas as pd
 from mos4d_bench.report.claims import Evidence, claim_receding_bayes
 from mos4d_bench.scoring.bootstrap import Bootstrap
 from mos4d_bench.suites.intervals import SuiteScans
+from mos4d_bench.suites.spec import ReportSpec, Sweep
 
 
 def board(rows):
@@ -43,9 +44,9 @@ def test_the_validated_prior_is_judged_against_the_test_split_best(tmp_path):
     abl_scans.add_counts("bayes", counts(base + 50))
     abl_scans.add_counts("online", counts(base + 40))
     report = {"split": "test", "claims": ["receding-horizon"]}
-    suites = {"abl": {"report": report},
-              "sweep": {"report": {**report, "sweep": {"x": "prior"}, "chosen_on": "sweep-val"}},
-              "sweep-val": {"report": {"split": "val", "sweep": {"x": "prior"}}}}
+    suites = {"abl": ReportSpec(**report),
+              "sweep": ReportSpec(**report, sweep=Sweep(x="prior"), chosen_on="sweep-val"),
+              "sweep-val": ReportSpec(split="val", sweep=Sweep(x="prior"))}
     ev = Evidence({"abl": ablation, "sweep": test, "sweep-val": val}, suites, {"abl": abl_scans, "sweep": scans})
 
     claim = claim_receding_bayes(ev)

@@ -41,7 +41,7 @@ def test_the_data_file_holds_tables_one_and_two_with_their_citation():
 
 def test_suites_opt_in_and_unknown_tables_are_errors(tmp_path):
     def published(name):
-        return check_report(load_suite(REPO / "suites" / f"{name}.toml"))["published"]
+        return check_report(load_suite(REPO / "suites" / f"{name}.toml")).published
 
     assert published("semantickitti-val-v1") == "semantickitti-table1"
     assert published("apollo-v1") == "apollo-table2"

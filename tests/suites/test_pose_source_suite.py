@@ -6,7 +6,7 @@ import pandas as pd
 
 from mos4d_bench.datasets.synthetic import default_root
 from mos4d_bench.report.leaderboard import write_suite_report
-from mos4d_bench.suites import expand_cells, load_suite, run_suite
+from mos4d_bench.suites import expand_cells, load_suite, parse_suite, run_suite
 
 SUITES = Path(__file__).resolve().parents[2] / "suites"
 
@@ -17,7 +17,7 @@ def test_pose_axis_names_cells_and_leaves_other_suites_alone(tmp_path):
     sources = ("file", "odometry", "kiss-icp")
     assert [c.id for c in cells] == [f"{m}_poses={p}" for m in ("sceneflow", "mos4d") for p in sources]
     assert [c.dataset.poses for c in cells[:3]] == ["file", "odometry", "kiss-icp"]
-    assert suite["dataset"]["sequences"] == ["11", "12", "13", "14"] and suite["report"]["split"] == "test"
+    assert suite.dataset.sequences == ["11", "12", "13", "14"] and suite.report.split == "test"
     # A suite without the key keeps its cells' configs (finished cells still resume).
     plain = expand_cells(load_suite(SUITES / "smoke-v1.toml"), tmp_path)
     assert all("poses" not in c.to_dict()["dataset"] for c in plain)
@@ -26,9 +26,10 @@ def test_pose_axis_names_cells_and_leaves_other_suites_alone(tmp_path):
 def test_pose_sources_run_with_their_translation_errors(tmp_path, monkeypatch):
     root = default_root("urban", "hdl64", "tiny", progress=False)  # the shared tiny world
     monkeypatch.setenv("MOS4D_BENCH_CACHE", str(tmp_path / "cache"))  # KISS-ICP's poses go here
-    suite = load_suite(SUITES / "pose-source-v2.toml")
-    suite["dataset"].update(sequences=["11"], frames=[0, 6])
-    suite["methods"] = [m for m in suite["methods"] if m["name"] == "sceneflow"]
+    table = load_suite(SUITES / "pose-source-v2.toml").to_dict()
+    table["dataset"].update(sequences=["11"], frames=[0, 6])
+    table["methods"] = [m for m in table["methods"] if m["name"] == "sceneflow"]
+    suite = parse_suite(table)
     board = run_suite(suite, tmp_path / "out", data=root).set_index("cell")
     assert (board["status"] == "ok").all(), board.get("error")
     assert board.loc["sceneflow_poses=file", "pose_source"] == "file poses.txt (ground truth)"

@@ -1,10 +1,15 @@
 """The suite schema is checked in one place, when a suite is loaded: defaults filled, unknown keys named."""
 
+from pathlib import Path
+
 import pytest
 
 from mos4d_bench.scoring.bootstrap import Bootstrap
-from mos4d_bench.suites.schema import SuiteError, parse_suite
+from mos4d_bench.suites.files import expand_cells
+from mos4d_bench.suites.schema import SuiteError, load_suite, parse_suite
 from mos4d_bench.suites.spec import DEFAULT_COLUMNS, Sweep
+
+SUITES = Path(__file__).resolve().parents[2] / "suites"
 
 
 def table(**parts):
@@ -60,3 +65,29 @@ def test_bad_keys_are_named_when_the_suite_is_parsed(parts, message):
     with pytest.raises(SuiteError) as caught:
         parse_suite(table(**parts), "bad.toml")
     assert str(caught.value).startswith("bad.toml: ") and message in str(caught.value)
+
+
+def test_every_repository_suite_parses_back_from_its_table():
+    for path in sorted(SUITES.glob("*.toml")):
+        suite = load_suite(path)
+        assert suite.path == str(path.resolve()) and suite.stem == path.stem
+        assert parse_suite(suite.to_dict()) == suite, path.name
+
+
+def test_a_cells_config_keeps_its_keys_in_their_order(tmp_path):
+    """What a cell records and resume compares: the keys cells have always had, optional ones only when set."""
+    suite = parse_suite(table(dataset={"root": str(tmp_path), "sequences": ["00"], "poses": ["file", "kiss-icp"]},
+                              run={"export_predictions": True, "submission_zip": True},
+                              methods=[{"name": "random", "role": "baseline", "grid": {"p": [0.1]}}]))
+    cells = expand_cells(suite, tmp_path / "out", resolve=False)
+    assert [c.id for c in cells] == ["random_p=0.1_poses=file", "random_p=0.1_poses=kiss-icp"]
+    config = cells[1].to_dict()
+    assert list(config) == ["id", "dir", "method", "params", "dataset", "evaluation", "seed", "export_predictions",
+                            "suite", "role", "submission_zip", "fingerprint"]
+    assert list(config["dataset"]) == ["format", "sequences", "frames", "root", "options", "poses"]
+    assert config["dataset"]["poses"] == "kiss-icp" and config["suite"] == {"name": "toy", "version": 3}
+    assert config["dir"] == str((tmp_path / "out").resolve() / "random_p=0.1_poses=kiss-icp")
+    plain = expand_cells(parse_suite(table(dataset={"root": str(tmp_path), "sequences": ["00"]})), tmp_path)[0]
+    assert list(plain.to_dict()) == ["id", "dir", "method", "params", "dataset", "evaluation", "seed",
+                                     "export_predictions", "suite", "fingerprint"]
+    assert "poses" not in plain.to_dict()["dataset"] and plain.to_dict()["dataset"]["frames"] is None

@@ -96,16 +96,16 @@ def setup(tmp_path, monkeypatch):
 
 def test_weights_lookup_order(setup):
     path, tmp, _ = setup
-    suite = load_suite(path)
+    toy = load_suite(path).train["toy"]
     out = tmp / "runs" / "toy"
-    assert model_status(suite, "toy").source == "missing" and model_status(suite, "toy").weights == out / "best.pt"
+    assert model_status(toy).source == "missing" and model_status(toy).weights == out / "best.pt"
     out.mkdir(parents=True)
     (out / "best.pt").write_text("0.1")
-    assert model_status(suite, "toy").source == "partial"  # no model card saying finished
+    assert model_status(toy).source == "partial"  # no model card saying finished
     (tmp / "shipped.pt").write_text("0.2")
-    assert model_status(suite, "toy").source == "shipped"  # shipped beats an unfinished run
+    assert model_status(toy).source == "shipped"  # shipped beats an unfinished run
     (out / "best.json").write_text('{"finished": true}')
-    assert model_status(suite, "toy").source == "trained"
+    assert model_status(toy).source == "trained"
 
 
 def test_a_run_that_was_shipped_resolves_to_the_shipped_weights(setup):
@@ -114,19 +114,19 @@ def test_a_run_that_was_shipped_resolves_to_the_shipped_weights(setup):
     from mos4d_bench.training.ship import ship
 
     path, tmp, _ = setup
-    suite = load_suite(path)
+    toy = load_suite(path).train["toy"]
     out = tmp / "runs" / "toy"
     out.mkdir(parents=True)
     (out / "best.pt").write_text("0.1")
     (out / "best.json").write_text('{"finished": true}')
     ship(out, tmp / "shipped.pt")  # the card beside it records best.pt's sha256
-    status = model_status(suite, "toy")
+    status = model_status(toy)
     assert (status.source, status.weights) == ("shipped", tmp / "shipped.pt")
     assert json.loads((tmp / "shipped.json").read_text())["shipped"]["source_sha256"] == file_sha256(out / "best.pt")
     (out / "best.pt").write_text("0.3")  # trained on after shipping: the new run wins again
-    assert model_status(suite, "toy").source == "trained"
+    assert model_status(toy).source == "trained"
     (tmp / "shipped.json").write_text("not json")  # an unreadable card is no match either
-    assert model_status(suite, "toy").source == "trained"
+    assert model_status(toy).source == "trained"
 
 
 def test_cells_record_models_params_and_frames(setup):
@@ -214,14 +214,14 @@ def test_every_repository_suite_loads_and_expands(tmp_path):
     assert ablation["D-no-poses"]["poses"] is False and ablation["E-single-output"]["strategy"] == "online"
     # [D] and [E] are their own models, trained by the suite's [train] sections
     suite = load_suite(REPO / "suites" / "ablation-v2.toml")
-    assert suite["train"]["mos4d-urban-noposes"]["params"]["poses"] is False
-    assert suite["train"]["mos4d-urban-single"]["params"]["loss_scans"] == "current"
+    assert suite.train["mos4d-urban-noposes"].params["poses"] is False
+    assert suite.train["mos4d-urban-single"].params["loss_scans"] == "current"
     test_cells = counts["semantickitti-test-v1"]
     assert all(c.export_predictions and c.submission_zip for c in test_cells)
     apollo = counts["apollo-v1"][0].dataset
     assert apollo.format == "apollo" and apollo.frames == {"02": [22300, 24301], "03": [3100, 3601]}
     shift = load_suite(REPO / "suites" / "sensor-shift-v2.toml")
-    assert shift["dataset"]["synthetic"] == {"domain": "urban", "sensor": "vlp16", "preset": "default"}
+    assert shift.dataset.synthetic == {"domain": "urban", "sensor": "vlp16", "preset": "default"}
     assert [c.id for c in counts["sensor-shift-v2"]] == [c.id for c in counts["synthetic-benchmark-v2"]]
     # Table I at benchmark size: Table I's very cells on 48 sequences, simulated by the command its comment gives
     large, table1 = counts["synthetic-benchmark-large-v1"], counts["synthetic-benchmark-v2"]
@@ -233,8 +233,8 @@ def test_every_repository_suite_loads_and_expands(tmp_path):
     assert sequence_ids(option["--sequences"]) == large[0].sequences
     assert int(option["--scans"]) == PRESETS["default"]["test_scans"] and option["--seed"] == "0"
     assert option["--azimuth"] == "0" and PRESETS["default"]["azimuth"] is None  # both: the sensor's native count
-    assert command[command.index("simulate") + 1] == load_suite(REPO / "suites" / "synthetic-benchmark-large-v1.toml")[
-        "dataset"]["root"]
+    assert command[command.index("simulate") + 1] == load_suite(
+        REPO / "suites" / "synthetic-benchmark-large-v1.toml").dataset.root
 
 
 def test_cli_train_missing_and_bad_backends(setup):

@@ -8,7 +8,7 @@ import pytest
 
 from mos4d_bench import results
 from mos4d_bench.method import METHODS, Method
-from mos4d_bench.suites import SuiteError, expand_cells, load_suite, run_suite
+from mos4d_bench.suites import SuiteError, expand_cells, load_suite, parse_suite, run_suite
 from mos4d_bench.suites import cells as suites_runner
 from mos4d_bench.testing import write_toy_sequence
 from mos4d_bench.types import StepOutput
@@ -80,9 +80,9 @@ def suite_file(tmp_path, monkeypatch):
 
 def test_include_overrides_keys_and_grid_expands(suite_file, tmp_path):
     suite = load_suite(suite_file)
-    assert suite["name"] == "child" and suite["version"] == 2
-    assert suite["evaluation"] == {"max_range": 40.0, "min_range": 1.0}
-    assert suite["dataset"]["sequences"] == ["00", "01"]
+    assert suite.name == "child" and suite.version == 2
+    assert suite.evaluation.to_dict() == {"max_range": 40.0, "min_range": 1.0}
+    assert suite.dataset.sequences == ["00", "01"]
     cells = expand_cells(suite, tmp_path / "out")
     assert [c.id for c in cells] == ["random_p=0.1", "random_p=0.9", "oracle", "bad-p", "crashy", "nan-scores"]
     assert cells[1].params == {"seed": 1, "p": 0.9}
@@ -184,19 +184,20 @@ def test_a_process_pool_runs_every_sequence_as_a_task_and_gives_the_in_process_r
     root = tmp_path / "data"
     write_toy_sequence(root, "00", n_scans=5, n_points=300)
     write_toy_sequence(root, "01", n_scans=4, n_points=250, seed=4)
-    suite = {"name": "pool", "version": 1, "dataset": {"root": str(root), "sequences": ["00", "01"]},
-             "evaluation": {"max_range": 40.0},
-             "methods": [{"name": "static"}, {"name": "random", "params": {"seed": 1}, "grid": {"p": [0.1, 0.9]}},
-                         {"name": "oracle"}, {"name": "random", "label": "bad-p", "params": {"p": 7.0}},
-                         {"name": "predictions", "label": "only-01", "params": {"dir": str(tmp_path / "pred")}}]}
+    suite = parse_suite({
+        "name": "pool", "version": 1, "dataset": {"root": str(root), "sequences": ["00", "01"]},
+        "evaluation": {"max_range": 40.0},
+        "methods": [{"name": "static"}, {"name": "random", "params": {"seed": 1}, "grid": {"p": [0.1, 0.9]}},
+                    {"name": "oracle"}, {"name": "random", "label": "bad-p", "params": {"p": 7.0}},
+                    {"name": "predictions", "label": "only-01", "params": {"dir": str(tmp_path / "pred")}}]})
     for scan in sorted((root / "sequences" / "01" / "velodyne").glob("*.bin")):  # labels for 01, none for 00
         folder = tmp_path / "pred" / "sequences" / "01" / "predictions"
         folder.mkdir(parents=True, exist_ok=True)
         n = len(np.fromfile(scan, dtype=np.float32)) // 4
         np.full(n, 9, dtype=np.uint32).tofile(folder / f"{scan.stem}.label")
     same = ["cell", "iou_final", "iou_online", "precision", "recall", "n_scans", "status"]
-    here = run_suite(dict(suite), tmp_path / "here").sort_values("cell").reset_index(drop=True)
-    pool = run_suite(dict(suite), tmp_path / "pool", jobs=2).sort_values("cell").reset_index(drop=True)
+    here = run_suite(suite, tmp_path / "here").sort_values("cell").reset_index(drop=True)
+    pool = run_suite(suite, tmp_path / "pool", jobs=2).sort_values("cell").reset_index(drop=True)
     assert here[same].equals(pool[same]) and (pool["status"] == "ok").sum() == 4
     assert list(pool.loc[pool["status"] != "ok", "cell"]) == ["bad-p", "only-01"]
     error = json.loads((tmp_path / "pool" / "bad-p" / "error.json").read_text())["error"]
@@ -210,6 +211,6 @@ def test_a_process_pool_runs_every_sequence_as_a_task_and_gives_the_in_process_r
     kept = (cell / "seq_00" / "summary.json").stat().st_mtime_ns
     (cell / "seq_01" / "summary.json").unlink()
     (cell / "summary.json").unlink()
-    again = run_suite(dict(suite), tmp_path / "pool", jobs=2).sort_values("cell").reset_index(drop=True)
+    again = run_suite(suite, tmp_path / "pool", jobs=2).sort_values("cell").reset_index(drop=True)
     assert again[same].equals(pool[same]) and (cell / "seq_01" / "summary.json").is_file()
     assert (cell / "seq_00" / "summary.json").stat().st_mtime_ns == kept
