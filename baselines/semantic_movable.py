@@ -10,9 +10,10 @@ Unlike the ``movable`` oracle, the classes are predicted, not read from the grou
   semantic-kitti-api's ``evaluate_semantics.py`` and the semantic benchmark read), paired by
   frame number and checked like ``score`` checks MOS predictions (missing file, wrong length,
   an id SemanticKITTI does not define: one line naming the file). Imported: latency not measured.
-- ``semantic-movable:weights=FILE`` runs a SalsaNext semantic model
-  (:mod:`mos4d_bench.baselines.semantic_salsanext`): a folder, or a shipped one by name; plain
-  ``semantic-movable`` runs the shipped :data:`DEFAULT_WEIGHTS` (Table I's row);
+- ``semantic-movable:weights=FILE`` runs a semantic range-image model
+  (:mod:`mos4d_bench.baselines.semantic_salsanext`: a SalsaNext release folder, or one naming lmnet's
+  small network): a folder, or a shipped one by name; plain ``semantic-movable`` runs the shipped
+  :data:`DEFAULT_WEIGHTS` (Table I's row, lmnet's network: the two range-image baselines cost alike);
   ``mos4d-bench train semantic-movable`` trains one (:mod:`mos4d_bench.baselines.semantic_train`), and
   shipped model folders live in :data:`WEIGHTS_DIR` (``baselines/weights/``).
 """
@@ -32,7 +33,7 @@ from mos4d_bench.weights import shipped_names, shipped_weights
 
 DEFAULT_IDS = tuple(sorted({*MOVABLE_CLASSES.values(), *MOVING_IDS}))
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"  # shipped model folders (a models file's `shipped`)
-DEFAULT_WEIGHTS = WEIGHTS_DIR / "salsanext_semantic_urban"  # semantic-urban, Table I's "SalsaNext (movable classes)"
+DEFAULT_WEIGHTS = WEIGHTS_DIR / "semantic_urban"  # semantic-urban, Table I's "SalsaNext (movable classes)" row
 
 
 def semantic_ids_table() -> np.ndarray:
@@ -98,7 +99,7 @@ class SemanticMovableMethod(Method):
 
     @classmethod
     def shipped(cls) -> list[str]:
-        return shipped_names(WEIGHTS_DIR, "salsanext*")
+        return sorted({*shipped_names(WEIGHTS_DIR, "semantic*"), *shipped_names(WEIGHTS_DIR, "salsanext*")})
 
     def params(self) -> dict[str, Any]:
         source = {"dir": str(self.dir)} if self.dir is not None else self.model.params()

@@ -15,7 +15,7 @@ A semantic model's run (``mos4d-bench train semantic-movable``: ``best.pt`` besi
 and ``data_cfg.yaml``) ships as a SalsaNext model folder, the layout ``semantic-movable:weights=DEST``
 reads::
 
-    python -m mos4d_bench.training.ship runs/train/semantic-urban baselines/weights/salsanext_semantic_urban --half
+    python -m mos4d_bench.training.ship runs/train/semantic-urban baselines/weights/semantic_urban --half
 
 ``DEST/SalsaNext_valid_best`` (the weights), ``DEST/arch_cfg.yaml``, ``DEST/data_cfg.yaml``, the card
 ``DEST/model_card.md`` / ``.json`` and the curves ``DEST/curves.csv`` / ``.png``.

@@ -79,7 +79,7 @@ def test_bad_semantic_folders_are_one_line_naming_the_file(toy, tmp_path):
                                   "--sequence", "00", "--out", str(tmp_path / f"out-{name}")])
         assert res.exit_code == 2 and "Traceback" not in res.output, (name, res.output)
         assert message in " ".join(res.output.split()), (name, res.output)
-    for spec, message in ((f"semantic-movable:dir={tmp / 'pred'},weights=salsanext_semantic_urban", "not both"),
+    for spec, message in ((f"semantic-movable:dir={tmp / 'pred'},weights=semantic_urban", "not both"),
                           (f"semantic-movable:dir={tmp_path}/nope", "no such folder"),
                           (f"semantic-movable:dir={tmp / 'pred'},k=3", "only apply with weights")):
         res = runner.invoke(app, ["run", "--method", spec, "--data", str(root), "--out", str(tmp_path / "x")])

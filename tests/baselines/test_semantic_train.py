@@ -279,17 +279,18 @@ def test_a_shipped_model_folder_is_what_the_models_file_finds(trained, tmp_path)
 
     suite = load_suite(Path(__file__).resolve().parents[2] / "suites" / "synthetic-benchmark-v2.toml")
     entry = suite.train["semantic-urban"]
-    assert _shipped_path(entry) == WEIGHTS_DIR / "salsanext_semantic_urban"
-    assert WEIGHTS_DIR == LMNET_WEIGHTS_DIR  # baselines/weights/, beside lmnet_urban.pt
+    assert _shipped_path(entry) == WEIGHTS_DIR / "semantic_urban"
+    assert WEIGHTS_DIR == LMNET_WEIGHTS_DIR  # baselines/weights/, beside lmnet's models
     assert (entry.method, entry.data, entry.format, entry.train, entry.val, entry.seed) == \
         ("semantic-movable", "default", "synthetic", ["00", "01", "02", "03"], ["08"], 0)
-    assert entry.out == "runs/train/semantic-urban"
+    assert entry.out == "runs/train/semantic-urban-small"
     # The entry is what made the shipped model: its card (written by the trainer) ran these params.
     import json
 
-    card = json.loads((WEIGHTS_DIR / "salsanext_semantic_urban" / "model_card.json").read_text())
-    ran = card["sittings"][0]["params"]
-    assert all(ran[k] == v for k, v in entry.params.items()), (entry.params, ran)
+    card = json.loads((WEIGHTS_DIR / "semantic_urban" / "model_card.json").read_text())
+    for sitting in card["sittings"]:  # every sitting ran the entry's params (a sitting's budget aside)
+        ran = sitting["params"]
+        assert all(ran[k] == v for k, v in entry.params.items() if k != "budget_s"), (entry.params, ran)
     assert card["epochs"] == entry.epochs and card["finished"]
     assert set(entry.params) <= set(semantic_train.DEFAULTS)
 

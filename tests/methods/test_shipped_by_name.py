@@ -14,7 +14,7 @@ from mos4d_bench.testing import write_toy_sequence
 @pytest.mark.parametrize("method, name, default", [
     ("mos4d", "mos4d_urban_long", "mos4d_urban_long.pt"),
     ("lmnet", "lmnet_urban_long", "lmnet_urban_long.pt"),
-    ("semantic-movable", "salsanext_semantic_urban", "salsanext_semantic_urban"),
+    ("semantic-movable", "semantic_urban", "semantic_urban"),
 ])
 def test_shipped_models_by_name_and_as_the_default(method, name, default):
     plain = make_method(method)

@@ -1,5 +1,11 @@
 arch:
-  name: SalsaNext
+  name: RangeNet
+  widths:
+  - 16
+  - 16
+  - 32
+  - 64
+  - 64
   dropout: 0.2
 dataset:
   labels: kitti
@@ -37,9 +43,9 @@ post:
 train:
   loss: xentropy
   optimizer: Adam
-  max_epochs: 4
+  max_epochs: 60
   lr: 0.001
   w_decay: 0.0001
   batch_size: 4
   epsilon_w: 0.001
-  crop_columns: 256
+  crop_columns: 512
