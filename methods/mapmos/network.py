@@ -17,8 +17,8 @@ from collections.abc import Sequence
 import torch
 
 from mos4d_bench.methods.mos4d.network import INIT_DIM, PLANES, MinkUNet14
-from mos4d_bench.sparse import CoordinateManager, SparseTensor, unique_rows, voxel_coordinates
-from mos4d_bench.sparse.coords import row_keys
+from mos4d_bench.methods.mos4d.network import voxelize as mos4d_voxelize
+from mos4d_bench.sparse import SparseTensor
 from mos4d_bench.sparse.tensor import average_rows
 
 SCAN_T, MAP_T = 0.0, -1.0
@@ -54,28 +54,11 @@ def voxelize(points: torch.Tensor, features: torch.Tensor, voxel_size: float,
         ``(tensor, inverse)``: the stride-1 voxel tensor (voxels in sorted order; per-point outputs do
         not depend on it) and ``(M,)`` int64, the voxel row of every point.
     """
-    points = torch.as_tensor(points)
-    if points.dim() != 2 or points.shape[1] not in (4, 5):
-        raise ValueError("points must be (M, 4) [x, y, z, t] or (M, 5) [batch, x, y, z, t]")
-    device = device if device is not None else points.device
-    points = points.to(device=device, dtype=torch.float32)
-    features = torch.as_tensor(features).to(device=device, dtype=torch.float32).reshape(len(points), -1)
-    if points.shape[1] == 4:
-        points = torch.cat([points.new_zeros(points.shape[0], 1), points], dim=1)
-    vs = float(voxel_size)
-    coords = voxel_coordinates(points, (vs, vs, vs, 1.0))
-    keys = row_keys(coords)
-    if keys is None:  # an enormous coordinate box: the general path
-        first, inverse = unique_rows(coords)
-        voxels = coords[first]
-    else:
-        _, inverse = torch.unique(keys, sorted=True, return_inverse=True)
-        n = int(inverse.max()) + 1 if len(inverse) else 0
-        voxels = coords.new_empty((n, coords.shape[1])).index_copy_(0, inverse, coords)
-    manager = CoordinateManager(4, points.device)
-    stride = (1, 1, 1, 1)
-    manager.insert(stride, voxels)
-    return SparseTensor.from_manager(average_rows(features, inverse, len(voxels)), stride, manager), inverse
+    # 4DMOS' voxels (the same float32 flooring, sorted order and inverse), with MapMOS's mean features
+    # in place of 4DMOS's constant one.
+    tensor, inverse = mos4d_voxelize(points, voxel_size, channels=1, device=device)
+    features = torch.as_tensor(features).to(device=tensor.device, dtype=torch.float32).reshape(len(inverse), -1)
+    return tensor.replace_feature(average_rows(features, inverse, len(tensor))), inverse
 
 
 def forward_points(network: MinkUNet14, points: torch.Tensor, features: torch.Tensor,
