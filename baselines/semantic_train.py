@@ -72,10 +72,8 @@ from mos4d_bench.method import SequenceInfo
 from mos4d_bench.progress import track
 from mos4d_bench.scoring.confusion import Confusion
 from mos4d_bench.seeding import seed_everything
-from mos4d_bench.training import Checkpointer, CurveLog, History, TrainConfig, hardware, write_model_card
-from mos4d_bench.training.card import data_record
-from mos4d_bench.training.sittings import Progress, Validation, run_epochs
-from mos4d_bench.training.warmstart import has_plateaued
+from mos4d_bench.training import TrainConfig, hardware, write_model_card
+from mos4d_bench.training.sittings import Hooks, Plan, Run, Validation, run_epochs
 
 DEFAULTS: dict[str, Any] = {
     "dropout": 0.2, "crop": 512, "batch": 4, "lr": 1e-3, "weight_decay": 1e-4, "epsilon_w": 1e-3, "stride": 1,
@@ -183,22 +181,21 @@ def train(config: TrainConfig) -> dict[str, Any]:
                   "convention": "lmnet", "network": describe(widths)}
     model = build(widths, N_CLASSES, 5, float(opts["dropout"])).to(device)
     optimizer = torch.optim.Adam(model.parameters(), lr=float(opts["lr"]), weight_decay=float(opts["weight_decay"]))
-    ckpt = Checkpointer(out)
-    state = ckpt.load_last(model, optimizer) if config.resume else None
-    if state and state.get("geometry") not in (None, geometry):
-        raise ValueError(f"{ckpt.last} was trained on {state['geometry']} range images, this sitting asks for "
-                         f"{geometry}; resume with the first sitting's H/W/fov_up/fov_down")
-    progress = Progress.of(state, "best_miou")
-    best_val = state.get("best_val") if state else None
-    history = History.of(state)
-    history.begin(config.command(), data_record(config, train_seqs + val_seqs), progress.global_step,
-                  plain_options(opts))
+    run = Run.open(config, model, optimizer, best_key="best_miou", sequences=train_seqs + val_seqs,
+                   params=plain_options(opts))
+    if run.state and run.state.get("geometry") not in (None, geometry):
+        raise ValueError(f"{run.ckpt.last} was trained on {run.state['geometry']} range images, this sitting asks "
+                         f"for {geometry}; resume with the first sitting's H/W/fov_up/fov_down")
+    best_val = run.state.get("best_val") if run.state else None
     items = [(c, i) for c, cache_ in enumerate(train_caches) for i in range(len(cache_))]
     batch = int(opts["batch"])
 
-    def step(indices: np.ndarray, rng: np.random.Generator) -> float:
+    def prepare(indices: np.ndarray, rng: np.random.Generator) -> tuple[torch.Tensor, torch.Tensor]:
         x, y = load_batch(train_caches, [items[j] for j in indices], norm, crop=int(opts["crop"]), rng=rng)
-        x, y = pad16(x, y)
+        return pad16(x, y)
+
+    def step(xy: tuple[torch.Tensor, torch.Tensor]) -> float:
+        x, y = xy
         loss = weighted_nll(model(x.to(device)), y.to(device), weight)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
@@ -211,28 +208,25 @@ def train(config: TrainConfig) -> dict[str, Any]:
         return Validation(float(np.nan_to_num(val["miou"], nan=0.0)), val_loss,
                           history={"val_miou_pixels": val["miou"]}, curves={"val_miou": val["miou"]}, extra=val)
 
-    def save_best(epoch: int, validation: Validation) -> None:
-        nonlocal best_val
+    def best_bundle(epoch: int, validation: Validation) -> dict[str, Any]:
+        nonlocal best_val  # the best epoch's class IoUs, for last.pt and the card
         val = validation.extra
         best_val = {k: val[k] for k in ("miou", "iou", "absent")}
         state_dict = {k: v.cpu() for k, v in model.state_dict().items()}  # loads anywhere
-        ckpt.save_best({"state_dict": state_dict, "config": net_config, "norm": norm.to_dict(),
-                        "classes": dict(LEARNING_MAP_INV), "class_weights": [float(w) for w in weights],
-                        "meta": {"epoch": epoch, "val_miou_pixels": val["miou"], "command": config.command()},
-                        "history": history.records()})
+        return {"state_dict": state_dict, "config": net_config, "norm": norm.to_dict(),
+                "classes": dict(LEARNING_MAP_INV), "class_weights": [float(w) for w in weights],
+                "meta": {"epoch": epoch, "val_miou_pixels": val["miou"], "command": config.command()},
+                "history": run.history.records()}
 
-    def flat() -> bool:
-        return has_plateaued([r["val_miou"] for r in curves.rows], opts["plateau"], int(opts["min_epochs"]))
-
-    curves = CurveLog(out, resume=state is not None)
-    progress, train_time = run_epochs(
-        name=f"semantic {describe(widths)}", score_name="val mIoU (pixels)", epochs=epochs, n_items=len(items),
-        batch=batch, seed=config.seed, budget_s=opts["budget_s"], save_every=int(opts["save_every"]), model=model,
-        optimizer=optimizer, ckpt=ckpt, history=history, curves=curves,
-        progress=progress, best_key="best_miou", step=step, validate=validate, save_best=save_best,
-        last_state=lambda: {"best_val": best_val, "geometry": geometry}, flat=flat)
+    plan = Plan(name=f"semantic {describe(widths)}", score_name="val mIoU (pixels)", epochs=epochs,
+                n_items=len(items), batch=batch, seed=config.seed, budget_s=opts["budget_s"],
+                save_every=int(opts["save_every"]), plateau=opts["plateau"], min_epochs=int(opts["min_epochs"]),
+                plateau_column="val_miou")
+    outcome = run_epochs(run, plan, Hooks(prepare, step, validate, best_bundle,
+                                          last_state=lambda: {"best_val": best_val, "geometry": geometry}))
+    progress, train_time, history, ckpt = outcome.progress, outcome.elapsed_s, run.history, run.ckpt
     epoch, global_step, best_miou, best_epoch = progress.epoch, progress.global_step, progress.best, progress.best_epoch
-    if epoch < epochs and not progress.flat:
+    if not outcome.finished:
         return {"finished": False, "epoch": epoch, "global_step": global_step, "val_miou_pixels": best_miou,
                 "training_time_s": round(train_time, 1)}
     points = point_validation(ckpt.best, config, device) if opts["point_eval"] else None

@@ -43,9 +43,8 @@ from mos4d_bench.method import SequenceInfo
 from mos4d_bench.progress import track
 from mos4d_bench.scoring.confusion import Confusion
 from mos4d_bench.seeding import seed_everything
-from mos4d_bench.training import Checkpointer, CurveLog, History, TrainConfig, hardware, warmstart, write_model_card
-from mos4d_bench.training.card import data_record
-from mos4d_bench.training.sittings import Progress, Validation, run_epochs
+from mos4d_bench.training import TrainConfig, hardware, warmstart, write_model_card
+from mos4d_bench.training.sittings import Hooks, Plan, Run, Validation, run_epochs
 from mos4d_bench.weights import load_checkpoint_file, plain
 
 DEFAULTS: dict[str, Any] = {
@@ -180,18 +179,17 @@ def train(config: TrainConfig) -> dict[str, Any]:
     if init is not None:
         norm = warm_start(model, init, net_config, load=not config.resume)
     optimizer = torch.optim.Adam(model.parameters(), lr=float(opts["lr"]), weight_decay=float(opts["weight_decay"]))
-    ckpt = Checkpointer(out)
-    state = ckpt.load_last(model, optimizer) if config.resume else None
-    progress = Progress.of(state, "best_iou")
-    history = History.of(state)
     init_record = warmstart.init_record(init, WEIGHTS_DIR)
-    history.begin(config.command(), data_record(config, train_seqs + val_seqs), progress.global_step,
-                  plain_options(opts) | {"init": init_record})
+    run = Run.open(config, model, optimizer, best_key="best_iou", sequences=train_seqs + val_seqs,
+                   params=plain_options(opts) | {"init": init_record})
     items = [(c, i) for c, cache_ in enumerate(train_caches) for i in range(len(cache_))]
     batch, pos_weight = int(opts["batch"]), class_weight(train_caches, opts["pos_weight"])
 
-    def step(indices: np.ndarray, rng: np.random.Generator) -> float:
-        x, y = load_batch(train_caches, [items[j] for j in indices], norm, crop=int(opts["crop"]), rng=rng)
+    def prepare(indices: np.ndarray, rng: np.random.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+        return load_batch(train_caches, [items[j] for j in indices], norm, crop=int(opts["crop"]), rng=rng)
+
+    def step(xy: tuple[torch.Tensor, torch.Tensor]) -> float:
+        x, y = xy
         loss = bce(model(x), y, pos_weight)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
@@ -202,26 +200,20 @@ def train(config: TrainConfig) -> dict[str, Any]:
         val_iou, val_loss = pixel_validation(model, val_caches, norm, int(opts["val_stride"]), pos_weight)
         return Validation(val_iou, val_loss, history={"val_iou_pixels": val_iou}, curves={"val_iou": val_iou})
 
-    def save_best(epoch: int, val: Validation) -> None:
-        ckpt.save_best({"state_dict": model.state_dict(), "config": net_config, "norm": norm.to_dict(),
-                        "meta": {"epoch": epoch, "val_iou_pixels": val.score, "command": config.command()},
-                        "history": history.records()})
+    def best_bundle(epoch: int, val: Validation) -> dict[str, Any]:
+        return {"state_dict": model.state_dict(), "config": net_config, "norm": norm.to_dict(),
+                "meta": {"epoch": epoch, "val_iou_pixels": val.score, "command": config.command()},
+                "history": run.history.records()}
 
-    curves = CurveLog(out, resume=state is not None)
-
-    def flat() -> bool:
-        return warmstart.has_plateaued([r["val_iou"] for r in curves.rows], opts["plateau"], int(opts["min_epochs"]))
-
-    progress, train_time = run_epochs(
-        name="lmnet", score_name="val IoU (pixels)", epochs=epochs, n_items=len(items), batch=batch, seed=config.seed,
-        budget_s=opts["budget_s"], save_every=int(opts["save_every"]), model=model, optimizer=optimizer, ckpt=ckpt,
-        history=history, curves=curves, progress=progress, best_key="best_iou", step=step, validate=validate,
-        save_best=save_best, flat=flat,
-        lr_at=lambda epoch: warmstart.learning_rate(opts["lr"], opts["lr_drop"], epoch))
+    plan = Plan(name="lmnet", score_name="val IoU (pixels)", epochs=epochs, n_items=len(items), batch=batch,
+                seed=config.seed, budget_s=opts["budget_s"], save_every=int(opts["save_every"]),
+                lr_at=lambda epoch: warmstart.learning_rate(opts["lr"], opts["lr_drop"], epoch),
+                plateau=opts["plateau"], min_epochs=int(opts["min_epochs"]), plateau_column="val_iou")
+    outcome = run_epochs(run, plan, Hooks(prepare, step, validate, best_bundle))
+    progress, train_time, history, ckpt = outcome.progress, outcome.elapsed_s, run.history, run.ckpt
     epoch, global_step, best_iou, best_epoch = progress.epoch, progress.global_step, progress.best, progress.best_epoch
-    if progress.flat:  # the curve flattened before the epochs ran out: this run is finished
-        epochs = epoch
-    if epoch < epochs:
+    epochs = outcome.epochs  # the epochs run, when the curve flattened before the asked ones ran out
+    if not outcome.finished:
         return {"finished": False, "epoch": epoch, "global_step": global_step, "val_iou_pixels": best_iou,
                 "training_time_s": round(train_time, 1)}
     bundle = torch.load(ckpt.best, map_location="cpu", weights_only=True)
@@ -234,7 +226,7 @@ def train(config: TrainConfig) -> dict[str, Any]:
         "val_iou_points_knn": point_iou, "val_iou_pixels": best_iou, "best_epoch": best_epoch, "epochs": epochs,
         "steps": global_step, "training_time_s": round(train_time, 1), "hardware": hardware(),
         "init": init_record,
-        "stopped": "validation curve flat" if progress.flat else None,
+        "stopped": outcome.stopped,
         "network": {"widths": "-".join(map(str, opts["widths"])), "parameters": parameter_count(model),
                     "salsanext_parameters": int(SALSANEXT_PARAMETERS), "input_channels": 5 + n_res},
         "input": {**geometry, "train_crop_columns": opts["crop"], "n_residuals": n_res, "valid_range_m": list(ranges),

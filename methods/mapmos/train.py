@@ -34,9 +34,8 @@ from mos4d_bench.methods.mapmos.network import build_network, forward_points, in
 from mos4d_bench.methods.mapmos.settings import weights_bundle
 from mos4d_bench.scoring.confusion import Confusion
 from mos4d_bench.seeding import seed_everything
-from mos4d_bench.training import Checkpointer, CurveLog, History, TrainConfig, hardware, warmstart, write_model_card
-from mos4d_bench.training.card import data_record
-from mos4d_bench.training.sittings import Progress, Validation, run_epochs
+from mos4d_bench.training import TrainConfig, hardware, write_model_card
+from mos4d_bench.training.sittings import Hooks, Plan, Run, Validation, run_epochs
 
 DEFAULTS: dict[str, Any] = {
     "voxel_size": 0.1, "delay": 10, "max_range": 50.0, "map_voxel_size": 0.5, "map_points_per_voxel": 20,
@@ -146,23 +145,18 @@ def train(config: TrainConfig) -> dict[str, Any]:
 
     model = build_network(p["planes"], int(p["init_dim"]))
     optimizer = torch.optim.Adam(model.parameters(), lr=float(p["lr"]), weight_decay=float(p["weight_decay"]))
-    ckpt = Checkpointer(out)
-    state = ckpt.load_last(model, optimizer) if config.resume else None
-    progress = Progress.of(state, "best_iou")
-    history = History.of(state)
-    history.begin(config.command(), data_record(config, train_seqs + val_seqs), progress.global_step,
-                  {**p, "pool": len(pool)})
-    curves = CurveLog(out, resume=state is not None)
+    run = Run.open(config, model, optimizer, best_key="best_iou", sequences=train_seqs + val_seqs,
+                   params={**p, "pool": len(pool)})
 
-    def step(indices: np.ndarray, rng: np.random.Generator) -> float:
-        # an epoch's items are drawn from the whole pool, a different part each epoch
-        chosen = np.random.default_rng([config.seed, int(progress.epoch), 7]).permutation(len(pool))[:n_items]
+    def prepare(indices: np.ndarray, rng: np.random.Generator) -> list[tuple[np.ndarray, ...]]:
         parts = []
         for j in indices:
-            sample = network_input(S.load_sample(pool[int(chosen[int(j)])]), p["map"])
-            part = S.augment(*S.to_points(sample), rng)
+            part = S.augment(*S.to_points(network_input(S.load_sample(pool[int(j)]), p["map"])), rng)
             if len(part[0]) >= 100:  # MapMOS trains only on samples with enough points left
                 parts.append(part)
+        return parts
+
+    def step(parts: list[tuple[np.ndarray, ...]]) -> float:
         if not parts:
             return 0.0
         coords, feats, labels = batch_tensors(parts)
@@ -177,38 +171,33 @@ def train(config: TrainConfig) -> dict[str, Any]:
         return Validation(scan_iou, val_loss, history={"val_iou_scan": scan_iou, "val_iou_map": map_iou},
                           curves={"val_iou": scan_iou, "val_iou_map": map_iou})
 
-    def save_best(epoch: int, val: Validation) -> None:
-        ckpt.save_best(weights_bundle(model, settings, history=history.records(),
-                                      meta={"epoch": epoch, "val_iou_scan": val.score, "command": config.command()}))
+    def best_bundle(epoch: int, val: Validation) -> dict[str, Any]:
+        return weights_bundle(model, settings, history=run.history.records(),
+                              meta={"epoch": epoch, "val_iou_scan": val.score, "command": config.command()})
 
-    def flat() -> bool:
-        return warmstart.has_plateaued([r["val_iou"] for r in curves.rows], p["plateau"], int(p["min_epochs"]))
-
-    progress, train_time = run_epochs(
-        name="mapmos", score_name="val IoU (scan points)", epochs=epochs, n_items=n_items, batch=int(p["batch"]),
-        seed=config.seed, budget_s=p["budget_s"], save_every=int(p["save_every"]), model=model, optimizer=optimizer,
-        ckpt=ckpt, history=history, curves=curves, progress=progress, best_key="best_iou", step=step,
-        validate=validation, save_best=save_best, flat=flat,
-        lr_at=lambda epoch: float(p["lr"]) * float(p["lr_decay"]) ** epoch)
-    if progress.flat:
-        epochs = progress.epoch
-    if progress.epoch < epochs:
+    # an epoch's items are drawn from the whole pool, a different part each epoch
+    plan = Plan(name="mapmos", score_name="val IoU (scan points)", epochs=epochs, n_items=len(pool),
+                batch=int(p["batch"]), per_epoch=n_items, seed=config.seed, budget_s=p["budget_s"],
+                save_every=int(p["save_every"]), lr_at=lambda epoch: float(p["lr"]) * float(p["lr_decay"]) ** epoch,
+                plateau=p["plateau"], min_epochs=int(p["min_epochs"]), plateau_column="val_iou")
+    outcome = run_epochs(run, plan, Hooks(prepare, step, validation, best_bundle))
+    progress, epochs = outcome.progress, outcome.epochs
+    if not outcome.finished:
         return {"finished": False, "epoch": progress.epoch, "global_step": progress.global_step,
-                "val_iou_scan": progress.best, "training_time_s": round(train_time, 1)}
-    evaluation = harness_eval(ckpt.best, config, int(p["eval_scans"]))
+                "val_iou_scan": progress.best, "training_time_s": round(outcome.elapsed_s, 1)}
+    evaluation = harness_eval(run.ckpt.best, config, int(p["eval_scans"]))
     card = {
         "method": "mapmos", "finished": True, "command": config.command(), "seed": config.seed,
         "data": {"root": str(config.data), "format": config.format, "train": config.train, "val": config.val},
         "val_iou_scan": progress.best, "best_epoch": progress.best_epoch, "epochs": epochs,
-        "steps": progress.global_step, "training_time_s": round(train_time, 1),
-        "training_time_s_all_sittings": history.total_elapsed_s, "harness_eval": evaluation,
+        "steps": progress.global_step, "training_time_s": round(outcome.elapsed_s, 1),
+        "training_time_s_all_sittings": run.history.total_elapsed_s, "harness_eval": evaluation,
         "settings": settings, "network": net_config | {"parameters": sum(t.numel() for t in model.parameters())},
         "optimisation": {"loss": "binary cross-entropy (scan and map points)", "pos_weight": p["pos_weight"],
                          "optimizer": "Adam", "lr": p["lr"], "lr_decay_per_epoch": p["lr_decay"],
                          "weight_decay": p["weight_decay"], "batch": p["batch"], "samples_per_epoch": n_items,
                          "pool": len(pool), "augmentation": "MapMOS': box crop, rotations, flips, scale, dropout"},
-        "stopped": "validation curve flat" if progress.flat else None, "hardware": hardware(),
-        "sittings": history.records(),
+        "stopped": outcome.stopped, "hardware": hardware(), "sittings": run.history.records(),
     }
     write_model_card(out / "best", card, "MapMOS (mapmos) weights")
     return card

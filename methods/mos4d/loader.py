@@ -8,24 +8,22 @@ window in a background thread while the training step runs.
 - :func:`window_sample` stacks a window with the method's own :class:`ScanBuffer`, so
   training and inference see the same 4D cloud.
 - :func:`augment` is 4DMOS' augmentation of the whole 4D cloud.
-- :func:`prefetch` runs a preparation function over a list of items one ahead of the
-  consumer, in one worker thread (numpy and torch release the GIL in their kernels), in
-  order, so a seeded random generator used by the preparation is consumed exactly as in a
-  plain loop: training results do not change.
+- :func:`prefetch` (:mod:`mos4d_bench.training.prefetch`, where the shared epoch loop takes it
+  from) runs a preparation function over a list of items one ahead of the consumer, in one
+  worker thread, in order: training results do not change.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
-from typing import Any, TypeVar
+from typing import Any
 
 import numpy as np
 
 from mos4d_bench.methods.mos4d.window import ScanBuffer, WindowScan, range_mask
+from mos4d_bench.training.prefetch import prefetch
 
-T = TypeVar("T")
+__all__ = ["ScanCache", "augment", "prefetch", "window_sample"]
 
 
 class ScanCache:
@@ -95,27 +93,3 @@ def augment(points: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         col += shift[j]
         col += jitter[:, j]
     return out
-
-
-def prefetch(prepare: Callable[[Any], T], items: Sequence[Any], depth: int = 1) -> Iterator[T]:
-    """``prepare(item)`` for every item, in order, computed up to ``depth`` items ahead in a worker thread.
-
-    Stopping early (``break``, an exception, closing the generator) waits for the item in
-    flight and drops it.
-    """
-    if depth < 1:
-        yield from (prepare(item) for item in items)
-        return
-    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mos4d-loader")
-    pending: list[Future] = []
-    try:
-        nxt = 0
-        for _ in range(len(items)):
-            while nxt < len(items) and len(pending) <= depth:
-                pending.append(pool.submit(prepare, items[nxt]))
-                nxt += 1
-            yield pending.pop(0).result()
-    finally:
-        for future in pending:
-            future.cancel()
-        pool.shutdown(wait=True)
