@@ -8,7 +8,10 @@ to ``max_range`` (50 m, as 4DMOS). Validation runs the network on fixed windows 
 validation sequences and scores the current (newest) scan of each: the online IoU_MOS;
 ``best.pt`` keeps the best one. ``budget_s`` ends a sitting cleanly after that many
 seconds (``last.pt`` holds everything; ``--resume`` continues), since CPU runs here span
-several sessions.
+several sessions. The epochs, budget, checkpoints, schedule and plateau rule are the shared loop's
+(:mod:`mos4d_bench.training.sittings`): each epoch trains on ``samples_per_epoch`` windows drawn
+anew from ``(seed, epoch)``, each window augmented by a generator of ``(seed, epoch, step)``, so a
+sitting stopped mid-epoch resumes exactly where it stopped; windows are read one ahead of the step.
 
 Parameters (``--param``): n_scans 10, dt 0.1, voxel_size 0.1, max_range 50, planes
 (8 comma-free widths as ``8-16-32-64-64-32-16-8``), init_dim 8, lr 1e-4, weight_decay 1e-4,
@@ -25,7 +28,8 @@ sequence, 0-50 m; ``none`` skips it and the paper's 0.25 applies), plateau none 
 the run is finished once no validation IoU of the last f of its epochs beat the best before them,
 after at least min_epochs 10: the curve has flattened), lr_drop none (an epoch count E: from epoch
 E + 1 on the learning rate is a tenth of ``lr``, a step decay in one sitting; a resumed run keeps
-the schedule, since it follows the epoch).
+the schedule, since it follows the epoch), save_every 20 (steps between saves of ``last.pt``,
+which is also saved at each epoch's end and when ``budget_s`` is up).
 
 ``best.pt`` and ``last.pt`` carry the run's history: every sitting's exact command, data, steps
 and wall time, from which the model card is written. ``best.pt`` carries ``settings``: what the
@@ -35,9 +39,7 @@ prior); ``mos4d`` takes them as its defaults.
 
 from __future__ import annotations
 
-import math
 import shutil
-import time
 from pathlib import Path
 from typing import Any
 
@@ -45,20 +47,19 @@ import numpy as np
 import torch
 
 from mos4d_bench.method import parse_value
-from mos4d_bench.methods.mos4d.loader import ScanCache, augment, prefetch, window_sample
+from mos4d_bench.methods.mos4d.loader import ScanCache, augment, window_sample
 from mos4d_bench.methods.mos4d.method import moving_logit
 from mos4d_bench.methods.mos4d.network import MinkUNet14, forward_points, load_checkpoint
-from mos4d_bench.progress import track
 from mos4d_bench.scoring.confusion import Confusion
 from mos4d_bench.seeding import seed_everything
-from mos4d_bench.training import Checkpointer, CurveLog, History, TrainConfig, hardware, warmstart, write_model_card
-from mos4d_bench.training.card import data_record
+from mos4d_bench.training import Checkpointer, TrainConfig, hardware, warmstart, write_model_card
+from mos4d_bench.training.sittings import Hooks, Plan, Run, Validation, run_epochs
 
 DEFAULTS: dict[str, Any] = {
     "n_scans": 10, "dt": 0.1, "voxel_size": 0.1, "max_range": 50.0, "planes": "8-16-32-64-64-32-16-8", "init_dim": 8,
     "lr": 1e-4, "weight_decay": 1e-4, "samples_per_epoch": 200, "val_windows": 24, "budget_s": None, "threads": None,
     "pos_weight": 1.0, "init": None, "poses": True, "loss_scans": "all", "priors": "0.25-0.35-0.5-0.65",
-    "prior_scans": 200, "plateau": None, "min_epochs": 10, "lr_drop": None,
+    "prior_scans": 200, "plateau": None, "min_epochs": 10, "lr_drop": None, "save_every": 20,
 }
 
 
@@ -99,23 +100,11 @@ def train(config: TrainConfig) -> dict[str, Any]:
 
     model = build_model(p)
     optimizer = torch.optim.Adam(model.parameters(), lr=float(p["lr"]), weight_decay=float(p["weight_decay"]))
-    ckpt = Checkpointer(out)
-    epochs = config.epochs or 20
-    state = ckpt.load_last(model, optimizer) if config.resume else None
     init = resolve_init(p["init"]) if p["init"] else None
-    if init is not None and state is None:  # a resumed run already holds its (fine-tuned) weights
+    run = Run.open(config, model, optimizer, best_key="best_iou", sequences=train_seqs + val_seqs,
+                   params={k: v for k, v in p.items() if k != "init"} | {"init": init_record(init)})
+    if init is not None and run.state is None:  # a resumed run already holds its (fine-tuned) weights
         load_checkpoint(model, init)
-    if state:
-        epoch, step, best, elapsed = state["epoch"], state["step"], state["best_iou"], state["elapsed_s"]
-    else:
-        epoch, step, best, elapsed = 0, 0, -1.0, 0.0
-    curves = CurveLog(out, resume=state is not None)
-    history = History.of(state)
-    history.begin(config.command(), data_record(config, train_seqs + val_seqs), step,
-                  {k: v for k, v in p.items() if k != "init"} | {"init": init_record(init)})
-    rng = np.random.default_rng(config.seed + 1000 * epoch)
-    sitting = started = time.monotonic()  # `sitting` times the epoch, `started` the session's budget
-    budget = float(p["budget_s"]) if p["budget_s"] else math.inf
     bundle_config = {k: p[k] for k in ("n_scans", "dt", "voxel_size", "max_range", "init_dim", "poses", "loss_scans")}
     bundle_config |= {"planes": [int(v) for v in str(p["planes"]).split("-")]}
     settings = {"n_scans": int(p["n_scans"]), "dt": float(p["dt"]), "voxel_size": float(p["voxel_size"]),
@@ -126,73 +115,58 @@ def train(config: TrainConfig) -> dict[str, Any]:
     def window(seq, end):
         return window_sample(seq, end, int(p["n_scans"]), skip, float(p["max_range"]), p["poses"], scans)
 
-    while epoch < epochs:
-        model.train()
-        for group in optimizer.param_groups:  # the step decay follows the epoch, so a resumed run keeps it
-            group["lr"] = learning_rate(p, epoch)
-        order = rng.permutation(len(train_ends))[: int(p["samples_per_epoch"])]
-        losses = []
+    def prepare(indices: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """Reading, stacking, augmenting one window: runs in the loop's worker, one window ahead of the step."""
+        k, end = train_ends[int(indices[0])]
+        points, labels = window(train_seqs[k], end)
+        if p["loss_scans"] == "current":  # [E]: only the newest scan is supervised
+            labels = np.where(points[:, 3] == 0, labels, -1)
+        return augment(points, rng), labels
 
-        def sample(j: int, rng: np.random.Generator = rng) -> tuple[np.ndarray, np.ndarray]:
-            """Reading, stacking, augmenting: runs in the loader's thread, one window ahead of the step."""
-            k, end = train_ends[j]
-            points, labels = window(train_seqs[k], end)
-            if p["loss_scans"] == "current":  # [E]: only the newest scan is supervised
-                labels = np.where(points[:, 3] == 0, labels, -1)
-            return augment(points, rng), labels
+    def step(sample: tuple[np.ndarray, np.ndarray]) -> float:
+        points, labels = sample
+        target = torch.from_numpy(labels.astype(np.float32))
+        logit = moving_logit(forward_points(model, torch.from_numpy(points), float(p["voxel_size"])))
+        mask = torch.from_numpy(labels >= 0)
+        loss = torch.nn.functional.binary_cross_entropy_with_logits(
+            logit[mask], target[mask], pos_weight=torch.tensor(float(p["pos_weight"])))
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        return float(loss.detach())
 
-        for points, labels in track(prefetch(sample, order), total=len(order),
-                                    description=f"epoch {epoch + 1}/{epochs}"):
-            target = torch.from_numpy(labels.astype(np.float32))
-            logit = moving_logit(forward_points(model, torch.from_numpy(points), float(p["voxel_size"])))
-            mask = torch.from_numpy(labels >= 0)
-            loss = torch.nn.functional.binary_cross_entropy_with_logits(
-                logit[mask], target[mask], pos_weight=torch.tensor(float(p["pos_weight"])))
-            optimizer.zero_grad()
-            loss.backward()
-            optimizer.step()
-            losses.append(float(loss.detach()))
-            step += 1
-            if time.monotonic() - started > budget:
-                break
-        finished_epoch = len(losses) == len(order)
+    def validation() -> Validation:
         val_iou = validate(model, val_seqs, val_ends, window, p)
-        elapsed += time.monotonic() - sitting
-        sitting = time.monotonic()
-        if finished_epoch:
-            epoch += 1
-        curves.log(epoch=epoch, step=step, loss=float(np.mean(losses)) if losses else float("nan"), val_iou=val_iou,
-                   elapsed_s=elapsed)
-        history.update(step, time.monotonic() - started, epoch=epoch, val_iou=val_iou)
-        if val_iou > best:
-            best = val_iou
-            ckpt.save_best({"state_dict": model.state_dict(), "config": bundle_config, "settings": settings,
-                            "val_iou": val_iou, "epoch": epoch, "step": step, "history": history.records()})
-        plateaued = has_plateaued(curves.rows, p)
-        if plateaued:
-            epochs = epoch  # the validation curve has flattened: this run is finished
-        ckpt.save_last(model, optimizer, epoch=epoch, step=step, best_iou=best, elapsed_s=elapsed,
-                       history=history.records(), plateaued=plateaued)
-        rng = np.random.default_rng(config.seed + 1000 * epoch + step)
-        if time.monotonic() - started > budget or not finished_epoch or plateaued:
-            break
-    curves.plot()
+        return Validation(val_iou, history={"val_iou": val_iou}, curves={"val_iou": val_iou})
+
+    def best_bundle(epoch: int, val: Validation) -> dict[str, Any]:
+        return {"state_dict": model.state_dict(), "config": bundle_config, "settings": settings,
+                "val_iou": val.score, "epoch": epoch, "step": run.progress.global_step,
+                "history": run.history.records()}
+
+    epochs = config.epochs or 20
+    plan = Plan(name="mos4d", score_name="val IoU (online)", epochs=epochs, n_items=len(train_ends),
+                per_epoch=int(p["samples_per_epoch"]), seed=config.seed, budget_s=p["budget_s"],
+                save_every=int(p["save_every"]), lr_at=lambda epoch: learning_rate(p, epoch), plateau=p["plateau"],
+                min_epochs=int(p["min_epochs"]), plateau_column="val_iou", loss_column="loss", prefetch=1)
+    # "step": the name 4DMOS' last.pt has always given the step count (beside the loop's global_step)
+    outcome = run_epochs(run, plan, Hooks(prepare, step, validation, best_bundle,
+                                          last_state=lambda: {"step": run.progress.global_step}))
+    epoch, best = outcome.progress.epoch, outcome.progress.best
     n = int(p["prior_scans"])
     prior_seqs = [config.open(name, frames=(seq.frames[0], seq.frames[min(len(seq), n) - 1] + 1))
                   for name, seq in zip(config.val, val_seqs)]
-    selection = select_prior(ckpt.best, prior_seqs, p) if ckpt.best.is_file() else None
-    if state is not None and state.get("plateaued"):
-        epochs = epoch
+    selection = select_prior(run.ckpt.best, prior_seqs, p) if run.ckpt.best.is_file() else None
     card = {"method": "mos4d", "command": config.command(), "data": str(config.data), "train": config.train,
-            "val": config.val, "seed": config.seed, "epochs_done": epoch, "steps": step, "val_iou_online": best,
-            "training_time_s": round(elapsed, 1), "params": bundle_config, "hardware": hardware(),
-            "pos_weight": float(p["pos_weight"]), "init": init_record(init),
+            "val": config.val, "seed": config.seed, "epochs_done": epoch, "steps": outcome.progress.global_step,
+            "val_iou_online": best, "training_time_s": round(outcome.elapsed_s, 1), "params": bundle_config,
+            "hardware": hardware(), "pos_weight": float(p["pos_weight"]), "init": init_record(init),
             "settings": {**settings, **({"prior": selection["prior"]} if selection else {})},
-            "prior_selection": selection, "finished": epoch >= epochs,
-            "stopped": "validation curve flat" if p["plateau"] and epoch >= epochs and epoch < (config.epochs or 20)
-            else None,
-            "validation_curve": [{k: r.get(k) for k in ("epoch", "step", "val_iou")} for r in curves.rows],
-            "sittings": history.records()}
+            "prior_selection": selection, "finished": outcome.finished,
+            # flat before the asked epochs ran out (a curve that flattens at the last epoch ran them all)
+            "stopped": outcome.stopped if outcome.epochs < epochs else None,
+            "validation_curve": [{k: r.get(k) for k in ("epoch", "step", "val_iou")} for r in run.curves.rows],
+            "sittings": run.history.records()}
     write_model_card(out / "best", card, "4DMOS (mos4d) weights")
     return card
 
@@ -200,11 +174,6 @@ def train(config: TrainConfig) -> dict[str, Any]:
 def learning_rate(p: dict[str, Any], epoch: int) -> float:
     """The learning rate of the epoch after ``epoch`` finished ones (``lr``, ``lr_drop``)."""
     return warmstart.learning_rate(p["lr"], p.get("lr_drop"), epoch)
-
-
-def has_plateaued(rows: list[dict[str, float]], p: dict[str, Any]) -> bool:
-    """True when the validation IoU has flattened (:func:`~mos4d_bench.training.warmstart.has_plateaued`)."""
-    return warmstart.has_plateaued([r["val_iou"] for r in rows], p.get("plateau"), int(p["min_epochs"]))
 
 
 @torch.no_grad()
