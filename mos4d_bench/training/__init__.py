@@ -7,14 +7,17 @@ its history of sittings) often and atomically, resumes from it with ``--resume``
 ``curves.csv``/``curves.png`` and writes its model card from what it recorded.
 
 Adding a trainer: a function ``train(config: TrainConfig) -> dict`` (the model card) next
-to the method, named by the method class's ``trainer = "module:function"`` attribute.
+to the method, named by the method class's ``trainer = "module:function"`` attribute. It builds
+its data, model and optimiser, opens a :class:`~mos4d_bench.training.sittings.Run`, and hands the
+shared loop a ``Plan`` and its ``Hooks`` (prepare a batch, step, validate, the best weights).
 
 - :mod:`~mos4d_bench.training.config`: :class:`TrainConfig` and the trainer lookup.
 - :mod:`~mos4d_bench.training.checkpoints`: ``last.pt`` / ``best.pt``, written atomically, read as data.
 - :mod:`~mos4d_bench.training.curves`: ``curves.csv`` and ``curves.png``.
 - :mod:`~mos4d_bench.training.card`: the history of sittings and the model card made from it.
-- :mod:`~mos4d_bench.training.sittings`: the epoch loop of the range-image trainers (lmnet, semantic
-  SalsaNext): batches, ``budget_s`` stops, validation, best and last (imported by them, not here).
+- :mod:`~mos4d_bench.training.sittings`: the one epoch loop of every trainer (4DMOS, MapMOS, lmnet,
+  semantic SalsaNext): order, batches, ``budget_s`` stops, schedule, validation, best and last, curves,
+  plateau (imported by them, not here); :mod:`~mos4d_bench.training.prefetch`: batches prepared ahead.
 """
 
 from mos4d_bench.training.card import History, hardware, write_model_card
