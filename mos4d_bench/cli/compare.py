@@ -20,6 +20,7 @@ from rich.table import Table
 from mos4d_bench.cli.app import app
 from mos4d_bench.cli.common import user_errors
 from mos4d_bench.results import per_scan, read_json, scan_mismatch, sequence_lengths, write_json
+from mos4d_bench.run_census import run_census
 from mos4d_bench.scoring.bootstrap import (
     BLOCK,
     RESAMPLES,
@@ -48,6 +49,21 @@ def _modes(table: pd.DataFrame) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         tp = table[f"tp_{mode}"].to_numpy(np.int64)
         out[mode] = (tp, tp + table[f"fp_{mode}"].to_numpy(np.int64) + table[f"fn_{mode}"].to_numpy(np.int64))
     return out
+
+
+FP_COLUMNS = {"final": "fp_static_share", "online": "fp_static_share_online"}
+
+
+def _fp_modes(path: Path, table: pd.DataFrame) -> dict[str, tuple[np.ndarray, np.ndarray]] | None:
+    """mode -> (FP, static points) per scan, from the run's label census; None for a run without one."""
+    census = run_census(path)
+    if census is None:
+        return None
+    joined = table.merge(census, on=["sequence", "scan_index"], how="left")
+    if joined["n_static"].isna().any():
+        return None
+    static = joined["n_static"].to_numpy(np.int64)
+    return {m: (joined[f"fp_{m}"].to_numpy(np.int64), static) for m in ("final", "online")}
 
 
 def _ratio(num: int, den: int) -> float:
@@ -79,6 +95,15 @@ def compare_runs(a: Path, b: Path, boot: Bootstrap) -> dict[str, Any]:
     for name in ("final", "online"):
         point, lo, hi = paired_difference(modes[0][name], modes[1][name], weights, boot.level)
         differences[f"iou_{name}"] = {"difference": point, "ci": [lo, hi], "claim": "A > B", "verdict": verdict(lo, hi)}
+    shares = [_fp_modes(path, table) for path, table in zip((a, b), tables)]
+    if all(s is not None for s in shares):
+        for name, column in FP_COLUMNS.items():
+            for run, share in zip(runs, shares):
+                point, lo, hi = interval(*share[name], weights, boot.level)
+                run[column], run[f"{column}_ci"] = point, [lo, hi]
+            point, lo, hi = paired_difference(shares[0][name], shares[1][name], weights, boot.level)
+            # Fewer false alarms is better: the claim is A < B, so it holds when the interval lies below 0.
+            differences[column] = {"difference": point, "ci": [lo, hi], "claim": "A < B", "verdict": verdict(-hi, -lo)}
     lengths = dict(zip(dict.fromkeys(tables[0]["sequence"]), sequence_lengths(tables[0])))
     short = {name: n for name, n in lengths.items() if n < 2 * boot.block}
     note = (f"sequences {', '.join(f'{k} ({v} scans)' for k, v in short.items())} hold fewer than two blocks of "
@@ -99,11 +124,13 @@ def comparison_table(result: dict[str, Any]) -> Table:
     table = Table(title=f"A = {a['label']} ({a['path']})\nB = {b['label']} ({b['path']})", title_justify="left")
     for column in ("", "A", "B", "A - B (paired)"):
         table.add_column(column, justify="left" if not column else "right")
-    for name in ("iou_final", "iou_online"):
+    for name in ("iou_final", "iou_online", *FP_COLUMNS.values()):
+        if name not in diff:  # a run made before runs counted their labels: no fp_static_share
+            continue
         d = diff[name]
         table.add_row(name, f"{_text(a[name])} [{_text(a[name + '_ci'][0])}, {_text(a[name + '_ci'][1])}]",
                       f"{_text(b[name])} [{_text(b[name + '_ci'][0])}, {_text(b[name + '_ci'][1])}]",
-                      f"{d['difference']:+.4f} [{d['ci'][0]:+.4f}, {d['ci'][1]:+.4f}]; A > B {d['verdict']}")
+                      f"{d['difference']:+.4f} [{d['ci'][0]:+.4f}, {d['ci'][1]:+.4f}]; {d['claim']} {d['verdict']}")
     for name, digits in (("precision", 4), ("recall", 4), ("latency_ms_p50", 1), ("latency_ms_p99", 1)):
         table.add_row(name, _text(a[name], digits), _text(b[name], digits), "")
     return table

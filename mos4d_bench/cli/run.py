@@ -21,8 +21,8 @@ from mos4d_bench.cli.common import (
 from mos4d_bench.datasets.poses import describe
 from mos4d_bench.progress import Progress
 
-SHOWN = ("iou_final", "iou_online", "precision", "recall", "f1", "latency_ms_p50", "latency_ms_p99", "hz", "n_scans",
-         "n_labeled_scans", "peak_rss_mb")
+SHOWN = ("iou_final", "iou_online", "fp_static_share", "fp_static_share_online", "precision", "recall", "f1",
+         "latency_ms_p50", "latency_ms_p99", "hz", "n_scans", "n_labeled_scans", "peak_rss_mb")
 
 
 def summary_table(summary: dict, title: str) -> Table:
@@ -33,11 +33,15 @@ def summary_table(summary: dict, title: str) -> Table:
     table.add_row("poses", describe((summary.get("dataset") or {}).get("pose_source")))
     for key in SHOWN:
         value = summary.get(key)
-        if value is None and key.startswith(("iou", "precision", "recall", "f1")):
+        if value is None and key.startswith(("iou", "fp_static", "precision", "recall", "f1")):
             value = "n/a (no labelled scans)"
         elif value is None and key.startswith(("latency", "hz")):  # imported labels: computed elsewhere
             value = "not measured" if not method.get("timed", True) else "n/a (no timed step)"
-        table.add_row(key, f"{value:.4f}" if isinstance(value, float) else str(value))
+        ci = summary.get(f"{key}_ci")
+        text = f"{value:.4f}" if isinstance(value, float) else str(value)
+        if isinstance(value, float) and ci and None not in ci:
+            text += f" [{ci[0]:.4f}, {ci[1]:.4f}]"
+        table.add_row(key, text)
     return table
 
 
@@ -66,7 +70,9 @@ def run(
                                           "10,40,70 (implies --plot; default: three spread over the sequence)."),
 ) -> None:
     """Run a method over a sequence and score it (online and final IoU_MOS, latency, memory)."""
+    from mos4d_bench.run_census import add_fp_shares
     from mos4d_bench.runner import run as run_sequence
+    from mos4d_bench.scoring.census import CensusCapture
     from mos4d_bench.viz import make_logger
     from mos4d_bench.viz.run_plots import ScanCapture, spread_scans, write_run_plots
 
@@ -76,14 +82,16 @@ def run(
         frames = list(seq.frames)
         scans = chosen_scans(plot_scans, frames) if plot_scans else spread_scans(frames)
         capture = ScanCapture(scans, min_range, max_range)
+    census = CensusCapture(min_range, max_range, then=capture)
     logger = make_logger(rerun, spawn=rerun_spawn)
     try:
         with Progress(len(seq), f"{method} on {seq.name}") as bar:
             summary = run_sequence(method, seq, out=out, min_range=min_range, max_range=max_range,
                                    export_predictions=export_predictions, logger=logger, seed=seed,
-                                   on_step=lambda done, total: bar.update(done), capture=capture)
+                                   on_step=lambda done, total: bar.update(done), capture=census)
     finally:
         logger.close()
+    summary = add_fp_shares(out, summary, census.rows)
     table_console().print(summary_table(summary, f"{seq.provenance['format']} {seq.name} -> {out}"))
     if capture is not None:
         for path in write_run_plots(summary, capture.done(), out):

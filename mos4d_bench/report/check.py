@@ -12,6 +12,7 @@ from pathlib import Path
 
 from mos4d_bench.report.leaderboard import SCANS_SUFFIX, leaderboard_suites
 from mos4d_bench.suites import expand_cells, find_suite, load_suite
+from mos4d_bench.suites.census import CENSUS_SUFFIX, census_current
 from mos4d_bench.suites.restore import Committed
 from mos4d_bench.suites.revalidate import verdict
 
@@ -39,6 +40,10 @@ def check(out: str | Path = "leaderboard", suites: list[str] | None = None,
             problems.append(f"{stem}: no committed table {table}")
             continue
         committed = Committed.read(table, out / f"{stem}{SCANS_SUFFIX}")
+        stale_census = census_current(suite, out / f"{stem}{CENSUS_SUFFIX}")
+        if stale_census and committed.counts:
+            problems.append(f"{stem}: recount ({stale_census}; nothing runs but the label count): "
+                            f"{FIXES['run'].format(suite=stem)}")
         for cell in expand_cells(suite, out / ".check", resolve=False):
             row = committed.rows.get(cell.id)
             found = verdict(cell, row, committed.counts.get(cell.id))

@@ -27,6 +27,7 @@ from mos4d_bench.report.suite_report import LeaderboardError, check_report, writ
 from mos4d_bench.scoring.bootstrap import Bootstrap
 from mos4d_bench.suites import expand_cells, find_suite, load_suite, run_suite, suites_dir
 from mos4d_bench.suites.board import with_params
+from mos4d_bench.suites.census import CENSUS_SUFFIX
 from mos4d_bench.suites.intervals import SuiteScans, read_scans, suite_scans
 from mos4d_bench.suites.partial import ledger_dir, restore_partial, write_partial
 from mos4d_bench.suites.restore import restore_cells
@@ -48,12 +49,16 @@ def leaderboard_suites(folder: Path | None = None) -> list[str]:
     return [path for _, _, path in sorted(found)]
 
 
-def gather(suite: Suite, runs: Path, run: bool = True, **run_options: Any) -> pd.DataFrame:
-    """The suite's leaderboard: run it into ``RUNS/NAME`` (resuming), or read what an earlier run wrote."""
+def gather(suite: Suite, runs: Path, run: bool = True, census: Path | None = None, **run_options: Any) -> pd.DataFrame:
+    """The suite's leaderboard: run it into ``RUNS/NAME`` (resuming), or read what an earlier run wrote.
+
+    ``census``: the suite's label census file (the committed ``NAME.census.csv.gz``), reused while current;
+    a run counts it again from the data when it is not.
+    """
     out = runs / suite.stem
     if run:
-        return run_suite(suite, out, **run_options)
-    board = gather_suite(suite, out, run_options.get("data"))
+        return run_suite(suite, out, census=census, **run_options)
+    board = gather_suite(suite, out, run_options.get("data"), census=census)
     if board is None:
         raise LeaderboardError(f"{suite.name}: no results in {out} "
                                f"(run it: mos4d-bench suite {suite.path} --out {out})")
@@ -132,7 +137,9 @@ def build(suites: list[str] | None = None, out: str | Path = "leaderboard", runs
             if resumed and on_note:
                 on_note(f"{runs / stem}: {resumed} finished sequence(s) of unfinished cells taken from the committed "
                         f"{ledger_dir(out, stem)}, not run again")
-            boards[stem], shown[stem] = gather(suite, runs, run=run, data=data, **run_options), suite.report
+            boards[stem] = gather(suite, runs, run=run, data=data, census=out / f"{stem}{CENSUS_SUFFIX}",
+                                  **({"on_note": on_note} if run else {}), **run_options)
+            shown[stem] = suite.report
         return boards[stem]
 
     written, entries = [], []
@@ -149,6 +156,8 @@ def build(suites: list[str] | None = None, out: str | Path = "leaderboard", runs
             on_note(compare_boards(committed, board).describe(f"{out / stem}.csv"))
         written += write_suite_report(suite, board, out, runs / stem, other, data, scans[stem])
         written.append(scans[stem].write(out / f"{stem}{SCANS_SUFFIX}"))
+        if (out / f"{stem}{CENSUS_SUFFIX}").is_file():
+            written.append(out / f"{stem}{CENSUS_SUFFIX}")
         if write_partial(suite, dict(zip(board["cell"], board["status"])), runs / stem, out):
             written.append(ledger_dir(out, stem))
         entries.append(_entry(suite, board))

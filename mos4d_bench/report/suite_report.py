@@ -21,7 +21,10 @@ from mos4d_bench.results import read_json
 from mos4d_bench.sim.world import WORLD_VERSION
 from mos4d_bench.suites import suites_dir
 from mos4d_bench.suites.board import draw_sweep, sweep_keys, to_markdown, with_params
-from mos4d_bench.suites.intervals import SuiteScans
+from mos4d_bench.suites.by_range import range_table, write_range_table
+from mos4d_bench.suites.census import CENSUS_SUFFIX, suite_census
+from mos4d_bench.suites.files import expand_cells
+from mos4d_bench.suites.intervals import FP_SHARE, SuiteScans
 from mos4d_bench.suites.models import shown_path
 from mos4d_bench.suites.spec import Compare, Paired, ReportSpec, Suite
 from mos4d_bench.viz.plots import grid_bar_chart
@@ -124,9 +127,10 @@ def compared(board: pd.DataFrame, other: pd.DataFrame, spec: Compare) -> pd.Data
 
 
 def with_interval_text(board: pd.DataFrame, columns: list[str]) -> pd.DataFrame:
-    """``iou_final`` shown as ``0.3299 [0.2901, 0.3620]`` where the board has its interval."""
+    """``iou_final`` (and ``iou_online``, ``fp_static_share``...) shown as ``0.3299 [0.2901, 0.3620]`` where
+    the board has its interval."""
     shown = board.copy()
-    for col in ("iou_final", "iou_online"):
+    for col in ("iou_final", "iou_online", *FP_SHARE.values()):
         if col in columns and col in shown and f"{col}_lo" in shown:  # no cell finished: no column
             shown[col] = [f"{v:.4f} [{lo:.4f}, {hi:.4f}]" if np.isfinite(lo) and np.isfinite(hi) else
                           ("" if pd.isna(v) else f"{v:.4f}")
@@ -134,6 +138,17 @@ def with_interval_text(board: pd.DataFrame, columns: list[str]) -> pd.DataFrame:
                                                pd.to_numeric(shown[f"{col}_lo"], errors="coerce").fillna(np.nan),
                                                pd.to_numeric(shown[f"{col}_hi"], errors="coerce").fillna(np.nan))]
     return shown
+
+
+def with_fp_columns(columns: list[str], board: pd.DataFrame) -> list[str]:
+    """The report's columns with ``fp_static_share`` (final, online) beside IoU_MOS, where the board has them
+    and the suite does not place them itself: false alarms on static structure belong on every table."""
+    shares = [c for c in FP_SHARE.values() if c in board and c not in columns]
+    if not shares:
+        return columns
+    after = [c for c in ("iou_final", "iou_online") if c in columns]
+    at = columns.index(after[-1]) + 1 if after else len(columns)
+    return columns[:at] + shares + columns[at:]
 
 
 def interval_lines(suite: Suite, board: pd.DataFrame, scans: SuiteScans | None) -> list[str]:
@@ -146,6 +161,15 @@ def interval_lines(suite: Suite, board: pd.DataFrame, scans: SuiteScans | None) 
     half = (hi - lo) / 2
     n = f" over {scans.n_scans} scans" if scans is not None and scans.n_scans else ""
     return [f"- intervals: {boot.describe()}{n}; widest half-width of a non-oracle final IoU_MOS: {half.max():.4f}"]
+
+
+def fp_share_lines(suite: Suite, board: pd.DataFrame) -> list[str]:
+    """What ``fp_static_share`` is, where the table has it."""
+    if FP_SHARE["final"] not in board:
+        return []
+    return [f"- fp_static_share: static points (labelled, inside the evaluation range) marked moving, over all "
+            f"of them, final and online, intervals as above; counted from each cell's per-scan counts and the "
+            f"suite's label census (`{suite.stem}.census.csv.gz`)"]
 
 
 def revalidation_lines(board: pd.DataFrame) -> list[str]:
@@ -197,7 +221,7 @@ def write_suite_report(suite: Suite, board: pd.DataFrame, out: Path, run_dir: Pa
     stem = suite.stem
     out.mkdir(parents=True, exist_ok=True)
     board = with_params(board, settings=sweep_keys(report.sweep))  # the csv names what a sweep ran at
-    columns = list(report.columns)
+    columns = with_fp_columns(list(report.columns), board)
     columns += [] if "commit" in columns else ["commit"]  # every row says which code produced it
     if compare_board is not None and report.compare:
         board = compared(board, compare_board, report.compare)
@@ -224,6 +248,7 @@ def write_suite_report(suite: Suite, board: pd.DataFrame, out: Path, run_dir: Pa
     if "pose_source" in board:  # which poses the methods got (mos4d_bench.datasets.poses)
         lines.append(f"- poses: {'; '.join(sorted(set(board['pose_source'].dropna().astype(str)))) or 'none'}")
     lines += interval_lines(suite, board, scans)
+    lines += fp_share_lines(suite, board)
     lines += revalidation_lines(board)
     if report.split:
         lines.append(f"- split: {report.split}")
@@ -243,6 +268,9 @@ def write_suite_report(suite: Suite, board: pd.DataFrame, out: Path, run_dir: Pa
     lines.append(to_markdown(shown, [c for c in columns if c in shown]))
     if report.paired:
         lines += paired_lines(board, scans, report.paired)
+    if report.by_range:
+        written += by_range_files(suite, board, out, run_dir, data)
+        lines += ["", f"By range: [{stem}-by-range.md]({stem}-by-range.md).", ""]
     if report.published:
         lines += published_lines(board, report.published) + [""]
         written.append(out / f"{stem}-published.csv")
@@ -252,6 +280,21 @@ def write_suite_report(suite: Suite, board: pd.DataFrame, out: Path, run_dir: Pa
     if not (written[1].is_file() and same_but_build(written[1].read_text(), text)):
         written[1].write_text(text)
     return written + figures
+
+
+def by_range_files(suite: Suite, board: pd.DataFrame, out: Path, run_dir: Path,
+                   data: str | Path | None) -> list[Path]:
+    """``NAME-by-range.csv/.md`` from the cells in ``run_dir`` and the suite's committed label census."""
+    stem = suite.stem
+    cells = expand_cells(suite, run_dir, data, resolve=False)
+    ok = set(board.loc[board["status"] == "ok", "cell"]) if "status" in board else set()
+    census = suite_census(suite, out / f"{stem}{CENSUS_SUFFIX}", data, count=False)
+    return write_range_table(range_table(cells, ok, census), out / f"{stem}-by-range.csv",
+                             out / f"{stem}-by-range.md", report_title(suite))
+
+
+def report_title(suite: Suite) -> str:
+    return suite.report.title or suite.title
 
 
 def same_but_build(old: str, new: str) -> bool:

@@ -20,7 +20,8 @@ from mos4d_bench.viz.plots import sweep_plot
 # Leaderboard columns, in order; missing ones are left out.
 LEADERBOARD_COLUMNS = [
     "rank", "cell", "method", "params", "oracle", "imported", "iou_final", "iou_final_lo", "iou_final_hi", "iou_online",
-    "iou_online_lo", "iou_online_hi", "precision", "recall", "f1",
+    "iou_online_lo", "iou_online_hi", "fp_static_share", "fp_static_share_lo", "fp_static_share_hi",
+    "fp_static_share_online", "fp_static_share_online_lo", "fp_static_share_online_hi", "precision", "recall", "f1",
     "latency_ms_p50", "latency_ms_p99", "hz", "cpu_ms_mean", "peak_rss_mb", "n_scans", "pose_source", "status", "error",
 ]
 

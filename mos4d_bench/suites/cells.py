@@ -23,7 +23,9 @@ from mos4d_bench.datasets.poses import pose_columns
 from mos4d_bench.method import make_method, method_class
 from mos4d_bench.provenance import git_commit, provenance
 from mos4d_bench.results import aggregate, read_json, write_json
+from mos4d_bench.run_census import add_fp_shares
 from mos4d_bench.runner import run
+from mos4d_bench.scoring.census import CensusCapture
 from mos4d_bench.scoring.submission import write_submission_zip
 from mos4d_bench.suites.files import slug
 from mos4d_bench.suites.identity import cell_state, method_params, same_config
@@ -87,11 +89,12 @@ def run_sequence(cell: Cell, name: str, method: Any = None, logger: Any = None, 
     seq = open_sequence(ds.root, name, format=ds.format, frames=ds.frames_of(name), poses=ds.poses or "file",
                         **ds.options)
     run_logger = logger.for_run(f"{cell.id}/{name}") if logger is not None else None
+    census = CensusCapture(ev.min_range, max_range)  # counts the labels in the same pass: compare's fp share
     summary = run(method, seq, out=seq_dir, min_range=ev.min_range, max_range=max_range,
-                  export_predictions=cell.export_predictions, logger=run_logger, seed=cell.seed)
+                  export_predictions=cell.export_predictions, logger=run_logger, seed=cell.seed, capture=census)
     summary.update(level="sequence", cell=cell.to_dict())
     write_json(Path(seq_dir) / "summary.json", summary)
-    return summary
+    return add_fp_shares(seq_dir, summary, census.rows)
 
 
 def finish_cell(cell: Cell) -> Path:

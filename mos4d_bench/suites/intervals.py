@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from mos4d_bench.scoring.bootstrap import Bootstrap, interval, paired_difference, resample_weights
+from mos4d_bench.suites.census import CensusError
 from mos4d_bench.suites.files import slug
 from mos4d_bench.suites.restore import RESTORED_COUNTS
 from mos4d_bench.suites.spec import Cell, Suite
@@ -56,6 +57,7 @@ class SuiteScans:
     sequences: list[str]
     boot: Bootstrap
     counts: dict[str, pd.DataFrame] = field(default_factory=dict)
+    census: pd.DataFrame | None = None  # n_moving, n_static per scan, in the counts' order (set_census)
     _weights: np.ndarray | None = None
     _index: pd.MultiIndex | None = None
 
@@ -74,6 +76,44 @@ class SuiteScans:
     def difference(self, a: str, b: str, mode: str = "final") -> tuple[float, float, float]:
         """IoU of ``a`` minus IoU of ``b``, with its paired interval."""
         return paired_difference(self.arrays(a, mode), self.arrays(b, mode), self._weights, self.boot.level)
+
+    def set_census(self, table: pd.DataFrame | None) -> bool:
+        """Take the suite's label census (:mod:`mos4d_bench.suites.census`); False when it lacks a scan.
+
+        Raises :class:`~mos4d_bench.suites.census.CensusError` when a cell's counts contradict it:
+        every cell's TP + FN is the moving points counted (exactly, where the table keeps FN), and no
+        union is smaller than them. That is what makes ``FP = union - n_moving`` safe on old tables.
+        """
+        if table is None or self._index is None:
+            return False
+        table = table.set_index(["sequence", "scan_index"])
+        if not self._index.isin(table.index).all():
+            return False
+        census = table.loc[self._index].reset_index()
+        moving = census["n_moving"].to_numpy(np.int64)
+        for cell, frame in self.counts.items():
+            for mode in ("final", "online"):
+                short = frame[f"union_{mode}"].to_numpy(np.int64) < moving
+                fn = frame.get(f"fn_{mode}")
+                if fn is not None and fn.notna().all():
+                    short |= frame[f"tp_{mode}"].to_numpy(np.int64) + fn.to_numpy(np.int64) != moving
+                if short.any():
+                    k = int(np.flatnonzero(short)[0])
+                    raise CensusError(f"cell {cell}: {int(short.sum())} scan(s) whose {mode} counts do not fit the "
+                                      f"label census (first: sequence {census['sequence'].iloc[k]} scan "
+                                      f"{census['scan_index'].iloc[k]}, {moving[k]} moving points counted)")
+        self.census = census
+        return True
+
+    def fp_arrays(self, cell_id: str, mode: str = "final") -> tuple[np.ndarray, np.ndarray]:
+        """(FP, static points) per scan: FP is the union less the moving points (TP + FN)."""
+        assert self.census is not None, "set_census first"
+        union = self.counts[cell_id][f"union_{mode}"].to_numpy(np.int64)
+        return union - self.census["n_moving"].to_numpy(np.int64), self.census["n_static"].to_numpy(np.int64)
+
+    def fp_interval(self, cell_id: str, mode: str = "final") -> tuple[float, float, float]:
+        """``fp_static_share`` (static points marked moving) with its interval, on the suite's resamples."""
+        return interval(*self.fp_arrays(cell_id, mode), self._weights, self.boot.level)
 
     @property
     def n_scans(self) -> int:
@@ -130,8 +170,12 @@ def suite_scans(suite: Suite, cells: list[Cell], ok: set[str]) -> SuiteScans:
     return scans
 
 
+FP_SHARE = {"final": "fp_static_share", "online": "fp_static_share_online"}  # the board's columns
+
+
 def add_intervals(board: pd.DataFrame, scans: SuiteScans) -> pd.DataFrame:
-    """``iou_final_lo/hi`` and ``iou_online_lo/hi`` columns for every cell with per-scan counts."""
+    """``iou_final_lo/hi`` and ``iou_online_lo/hi`` columns for every cell with per-scan counts; with a
+    label census, ``fp_static_share`` and ``fp_static_share_online`` (each with ``_lo``/``_hi``) too."""
     board = board.copy()
     for mode in ("final", "online"):
         lo, hi = [], []
@@ -144,4 +188,14 @@ def add_intervals(board: pd.DataFrame, scans: SuiteScans) -> pd.DataFrame:
                 lo.append(np.nan)
                 hi.append(np.nan)
         board[f"iou_{mode}_lo"], board[f"iou_{mode}_hi"] = lo, hi
+    # A restored row carries the shares of its committed table: they are made again here, from the census.
+    board = board.drop(columns=[n + e for n in FP_SHARE.values() for e in ("", "_lo", "_hi") if n + e in board])
+    if scans.census is None:
+        return board
+    at = list(board.columns).index("iou_online") + 1 if "iou_online" in board else len(board.columns)
+    for mode, name in FP_SHARE.items():
+        found = [scans.fp_interval(c, mode) if c in scans.counts else (np.nan,) * 3 for c in board["cell"]]
+        for k, suffix in enumerate(("", "_lo", "_hi")):
+            board.insert(min(at, len(board.columns)), name + suffix, [f[k] for f in found])
+            at += 1
     return board

@@ -13,6 +13,8 @@ from mos4d_bench.results import write_json
 from mos4d_bench.suites import cells as cells_mod
 from mos4d_bench.suites.backends import CellOps, make_backend
 from mos4d_bench.suites.board import draw_sweep, leaderboard, write_leaderboard
+from mos4d_bench.suites.by_range import range_table, write_range_table
+from mos4d_bench.suites.census import suite_census
 from mos4d_bench.suites.files import choose_cells, chosen_models, expand_cells, load_suite
 from mos4d_bench.suites.intervals import add_intervals, suite_scans
 from mos4d_bench.suites.models import train_missing as train_models
@@ -32,7 +34,8 @@ def run_suite(suite: str | Path | Suite, out: str | Path, data: str | Path | Non
               on_cell: Callable[[Cell, Path, int, int], None] | None = None, logger: Any = None,
               log_runs: bool = False, force: bool = False, backend: Any = "local", address: str | None = None,
               train_missing: bool = False, only: list[str] | None = None,
-              sequences: list[str] | None = None) -> pd.DataFrame:
+              sequences: list[str] | None = None, census: str | Path | None = None,
+              on_note: Callable[[str], None] | None = None) -> pd.DataFrame:
     """Run every unfinished cell of a suite and write ``leaderboard.csv`` / ``.md`` / ``.png`` in ``out``.
 
     Args:
@@ -54,6 +57,10 @@ def run_suite(suite: str | Path | Suite, out: str | Path, data: str | Path | Non
             the output folder can each take a part of a suite this way.
         sequences: run just these of each cell's sequences; a cell missing others stays ``partial k/n
             sequences`` (no figures) until a later run, anywhere, finishes it.
+        census: the suite's label census file (default ``OUT/census.csv.gz``): reused while current, else
+            counted from the data and written there (:mod:`mos4d_bench.suites.census`); it gives the
+            table its ``fp_static_share`` columns.
+        on_note: receives one line about the census (counted, or why there is none).
 
     Returns:
         The leaderboard (also written), one row per cell, sorted by final IoU.
@@ -87,8 +94,12 @@ def run_suite(suite: str | Path | Suite, out: str | Path, data: str | Path | Non
             raise ValueError(f"--sequences {', '.join(unknown)}: not sequences of suite {suite.name} "
                              f"({', '.join(suite.dataset.sequences)})")
     backend.run(todo, force, done_one, cell_ops(), sequences=sequences)
-    board = suite_board(suite, cells)
+    labels = suite_census(suite, census or out / "census.csv.gz", data, on_note=on_note)
+    board = suite_board(suite, cells, labels)
     write_leaderboard(board, out, title=suite.title)
+    if suite.report.by_range:
+        ok = set(board.loc[board["status"] == "ok", "cell"])
+        write_range_table(range_table(cells, ok, labels), out / "by_range.csv", out / "by_range.md", suite.title)
     grid_bar_chart(board, out / "leaderboard.png", title=f"{suite.title}: final IoU_MOS")
     if suite.report.sweep:  # e.g. the prior sweep's figure: one line per window variant
         draw_sweep(board, suite.report.sweep, out / "sweep.png", suite.title)
@@ -98,16 +109,21 @@ def run_suite(suite: str | Path | Suite, out: str | Path, data: str | Path | Non
     return board
 
 
-def suite_board(suite: Suite, cells: list[Cell]) -> pd.DataFrame:
-    """The suite's table as its cell folders hold it now: ok, stale, failed or not run; intervals on the ok ones."""
+def suite_board(suite: Suite, cells: list[Cell], census: pd.DataFrame | None = None) -> pd.DataFrame:
+    """The suite's table as its cell folders hold it now: ok, stale, failed or not run; intervals on the ok
+    ones, and their ``fp_static_share`` when the suite's label census covers their scans."""
     board = leaderboard([cells_mod.cell_row(c) for c in cells])
     ok = set(board.loc[board["status"] == "ok", "cell"]) if "status" in board else set()
-    return add_intervals(board, suite_scans(suite, cells, ok))
+    scans = suite_scans(suite, cells, ok)
+    scans.set_census(census)
+    return add_intervals(board, scans)
 
 
-def gather_suite(suite: Suite, out: str | Path, data: str | Path | None = None) -> pd.DataFrame | None:
-    """The table of a suite run earlier into ``out``, without running anything (None when nothing ran there)."""
+def gather_suite(suite: Suite, out: str | Path, data: str | Path | None = None,
+                 census: str | Path | None = None) -> pd.DataFrame | None:
+    """The table of a suite run earlier into ``out``, without running anything (None when nothing ran there);
+    ``census`` as :func:`run_suite` takes it, but only reused, never counted."""
     cells = expand_cells(suite, out, data, resolve=False)
     if not any(c.folder.is_dir() for c in cells):
         return None
-    return suite_board(suite, cells)
+    return suite_board(suite, cells, suite_census(suite, census or Path(out) / "census.csv.gz", data, count=False))

@@ -44,7 +44,7 @@ TRAIN_KEYS = {"method", "data", "format", "train", "val", "out", "seed", "epochs
               "poses"}
 TRAIN_REQUIRED = ("method", "data", "train", "val", "out")
 REPORT_KEYS = {"title", "paper", "columns", "sweep", "compare", "leaderboard", "order", "claims", "split", "bootstrap",
-               "published", "paired", "chosen_on"}
+               "published", "paired", "chosen_on", "by_range"}
 SWEEP_KEYS = {"x", "y", "series", "xlabel", "ylabel"}
 COMPARE_KEYS = {"suite", "label", "columns"}
 PAIRED_KEYS = {"axis", "reference"}
@@ -163,7 +163,7 @@ def parse_report(table: dict[str, Any], title: str, where: str = "<suite>") -> R
             compare=Compare(suite=compare["suite"], label=compare.get("label", "base"),
                             columns=list(compare.get("columns", ["iou_final"]))) if compare else None,
             paired=Paired(axis=str(paired["axis"]), reference=str(paired["reference"])) if paired else None,
-            bootstrap=Bootstrap(**boot), published=published)
+            bootstrap=Bootstrap(**boot), published=published, by_range=bool(table.get("by_range", False)))
     except KeyError as exc:
         raise SuiteError(f"{where}: [report] needs {exc} in its table") from None
 

@@ -154,6 +154,7 @@ class ReportSpec:
     chosen_on: str | None = None
     bootstrap: Bootstrap = field(default_factory=Bootstrap)
     published: str | None = None  # a table of mos4d_bench/data/published_v1.toml
+    by_range: bool = False  # also a table by range bin (IoU_MOS, precision, recall, fp_static_share)
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ LAYERS = [
      "mos4d_bench.fingerprint", "mos4d_bench.progress"],
     ["mos4d_bench.datasets", "mos4d_bench.sim", "mos4d_bench.sparse", "mos4d_bench.viz"],
     ["mos4d_bench.scoring", "mos4d_bench.realism"],
-    ["mos4d_bench.results"],
+    ["mos4d_bench.results", "mos4d_bench.run_census"],
     ["mos4d_bench.method", "mos4d_bench.spaces"],
     ["mos4d_bench.env", "mos4d_bench.training", "mos4d_bench.weights"],
     ["mos4d_bench.methods", "mos4d_bench.baselines"],
