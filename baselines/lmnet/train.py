@@ -21,7 +21,11 @@ IoU of the last f of its epochs beat the best before them, after at least ``min_
 the end), ``H``/``W``/``fov_up``/``fov_down`` (default: the data's sensor profile), ``convention``
 (``lmnet``: the release's projection and residual images, see ``projection.py``; ``v1``: the inputs
 the shipped ``lmnet_urban.pt`` was trained on). The convention, N and the residual range limits
-are stored with the weights, and the method takes them from there.
+are stored with the weights, and the method takes them from there. ``samples_per_epoch`` (all items
+unless given) trains each epoch on a new subset. Domain randomisation, each option off unless given
+(:mod:`mos4d_bench.baselines.lmnet.randomise`: samples made from the points, not the caches):
+``sensors``, ``val_sensors``, ``spacings``, ``remission_gain``, ``remission_offset``, ``range_noise``,
+``point_dropout``, ``pose_jitter_deg``, ``pose_jitter_m``; the model card records them in ``randomisation``.
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ import torch
 import torch.nn.functional as F
 
 from mos4d_bench.baselines.lmnet.method import WEIGHTS_DIR, LMNetMethod, build_network
+from mos4d_bench.baselines.lmnet.randomise import STATS_SCANS, DomainInputs, grouped_loss
 from mos4d_bench.baselines.range_image.data import cache_key, cache_sequence, load_batch, normalisation
 from mos4d_bench.baselines.range_image.network import SALSANEXT_PARAMETERS, parameter_count
 from mos4d_bench.baselines.range_image.projection import RangeProjection
@@ -44,6 +49,8 @@ from mos4d_bench.progress import track
 from mos4d_bench.scoring.confusion import Confusion
 from mos4d_bench.seeding import seed_everything
 from mos4d_bench.training import TrainConfig, hardware, warmstart, write_model_card
+from mos4d_bench.training.randomise import KEYS as RANDOMISATION
+from mos4d_bench.training.randomise import Randomisation
 from mos4d_bench.training.sittings import Hooks, Plan, Run, Validation, run_epochs
 from mos4d_bench.weights import load_checkpoint_file, plain
 
@@ -55,12 +62,15 @@ DEFAULTS: dict[str, Any] = {
     "lr_drop": None,
 }
 DEFAULT_EPOCHS = 10
+GEOMETRY = ("H", "W", "fov_up", "fov_down")
 
 
 def options(params: dict[str, Any]) -> dict[str, Any]:
-    unknown = set(params) - set(DEFAULTS)
+    # The randomisation keys and samples_per_epoch are not DEFAULTS: a run without them records the options it did
+    known = set(DEFAULTS) | set(RANDOMISATION) | {"samples_per_epoch"}
+    unknown = set(params) - known
     if unknown:
-        raise ValueError(f"unknown lmnet training parameter(s) {sorted(unknown)}; known: {sorted(DEFAULTS)}")
+        raise ValueError(f"unknown lmnet training parameter(s) {sorted(unknown)}; known: {sorted(known)}")
     opts = {**DEFAULTS, **params}
     widths = opts["widths"]
     opts["widths"] = [int(w) for w in (widths.split("-") if isinstance(widths, str) else widths)]
@@ -153,25 +163,35 @@ def train(config: TrainConfig) -> dict[str, Any]:
     out = config.out
     out.mkdir(parents=True, exist_ok=True)
 
-    train_seqs = [config.open(s) for s in config.train]
-    val_seqs = [config.open(s) for s in config.val]
+    dr = Randomisation.of(opts)
+    domain = DomainInputs(config, opts, dr) if dr.on else None  # off: the cached path below, unchanged
+    if domain is not None:
+        train_seqs, val_seqs, projection = domain.train, domain.val, domain.base
+    else:
+        train_seqs = [config.open(s) for s in config.train]
+        val_seqs = [config.open(s) for s in config.val]
+        projection = RangeProjection.for_sensor(sensor_of(train_seqs[0]), train_seqs[0].provenance.get("meta"),
+                                                convention=opts["convention"], **{k: opts[k] for k in GEOMETRY})
     sensor = sensor_of(train_seqs[0])
-    projection = RangeProjection.for_sensor(sensor, train_seqs[0].provenance.get("meta"), convention=opts["convention"],
-                                            **{k: opts[k] for k in ("H", "W", "fov_up", "fov_down")})
-    geometry = {"H": projection.H, "W": projection.W, "fov_up": projection.fov_up, "fov_down": projection.fov_down}
+    geometry = {k: getattr(projection, k) for k in GEOMETRY}
     n_res, ranges = int(opts["n_residuals"]), (float(opts["min_range"]), float(opts["max_range"]))
 
-    def cache(seq, stride):
+    def cache(seq, stride, projection=projection):
         source = seq.provenance.get("pose_source")
         poses = [describe(source)] if isinstance(source, dict) and source.get("source", "file") != "file" else []
         convention = [opts["convention"]] if opts["convention"] != "v1" else []
-        key = cache_key(seq.provenance["root"], seq.name, seq.provenance["frames"], geometry, n_res, ranges, stride,
-                        *poses, *convention)
+        key = cache_key(seq.provenance["root"], seq.name, seq.provenance["frames"],
+                        {k: getattr(projection, k) for k in GEOMETRY}, n_res, ranges, stride, *poses, *convention)
         return cache_sequence(seq, projection, n_res, out / "cache" / f"{seq.name}-{key}", stride, *ranges)
 
-    train_caches = [cache(s, int(opts["stride"])) for s in train_seqs]
-    val_caches = [cache(s, 1) for s in val_seqs]
-    norm = normalisation(train_caches)
+    if domain is not None:  # training samples are made per step; only validation is cached
+        train_caches = []
+        val_caches = [cache(s, 1, proj) for s, proj in zip(val_seqs, domain.val_projections)]
+        norm, auto_weight = domain.statistics(opts["pos_weight"])
+    else:
+        train_caches = [cache(s, int(opts["stride"])) for s in train_seqs]
+        val_caches = [cache(s, 1) for s in val_seqs]
+        norm = normalisation(train_caches)
 
     net_config = {**geometry, "n_residuals": n_res, "widths": opts["widths"], "dropout": float(opts["dropout"]),
                   "min_range": ranges[0], "max_range": ranges[1], "convention": opts["convention"]}
@@ -182,15 +202,21 @@ def train(config: TrainConfig) -> dict[str, Any]:
     init_record = warmstart.init_record(init, WEIGHTS_DIR)
     run = Run.open(config, model, optimizer, best_key="best_iou", sequences=train_seqs + val_seqs,
                    params=plain_options(opts) | {"init": init_record})
-    items = [(c, i) for c, cache_ in enumerate(train_caches) for i in range(len(cache_))]
-    batch, pos_weight = int(opts["batch"]), class_weight(train_caches, opts["pos_weight"])
+    items = domain.items if domain else [(c, i) for c, cache_ in enumerate(train_caches) for i in range(len(cache_))]
+    batch = int(opts["batch"])
+    pos_weight = auto_weight if domain else class_weight(train_caches, opts["pos_weight"])
 
-    def prepare(indices: np.ndarray, rng: np.random.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    def prepare(indices: np.ndarray, rng: np.random.Generator) -> Any:
+        if domain is not None:
+            return domain.batch(indices, norm, int(opts["crop"]), rng)
         return load_batch(train_caches, [items[j] for j in indices], norm, crop=int(opts["crop"]), rng=rng)
 
-    def step(xy: tuple[torch.Tensor, torch.Tensor]) -> float:
-        x, y = xy
-        loss = bce(model(x), y, pos_weight)
+    def step(xy: Any) -> float:
+        if domain is not None:
+            loss = grouped_loss(model, xy, pos_weight, bce)
+        else:
+            x, y = xy
+            loss = bce(model(x), y, pos_weight)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
@@ -205,10 +231,13 @@ def train(config: TrainConfig) -> dict[str, Any]:
                 "meta": {"epoch": epoch, "val_iou_pixels": val.score, "command": config.command()},
                 "history": run.history.records()}
 
+    per_epoch = opts.get("samples_per_epoch")
     plan = Plan(name="lmnet", score_name="val IoU (pixels)", epochs=epochs, n_items=len(items), batch=batch,
+                per_epoch=min(int(per_epoch), len(items)) if per_epoch else None,
                 seed=config.seed, budget_s=opts["budget_s"], save_every=int(opts["save_every"]),
                 lr_at=lambda epoch: warmstart.learning_rate(opts["lr"], opts["lr_drop"], epoch),
-                plateau=opts["plateau"], min_epochs=int(opts["min_epochs"]), plateau_column="val_iou")
+                plateau=opts["plateau"], min_epochs=int(opts["min_epochs"]), plateau_column="val_iou",
+                prefetch=1 if domain else 0)  # a randomised batch is computed from points: one ahead, in a worker
     outcome = run_epochs(run, plan, Hooks(prepare, step, validate, best_bundle))
     progress, train_time, history, ckpt = outcome.progress, outcome.elapsed_s, run.history, run.ckpt
     epoch, global_step, best_iou, best_epoch = progress.epoch, progress.global_step, progress.best, progress.best_epoch
@@ -236,6 +265,11 @@ def train(config: TrainConfig) -> dict[str, Any]:
                          "augmentation": "random azimuth crop (yaw roll) + left-right mirror"},
         "normalisation": norm.to_dict(),
     }
+    if domain is not None:
+        scans = f"{min(STATS_SCANS, len(items))} evenly spaced unperturbed training scans"
+        card["randomisation"] = domain.record(
+            f"normalisation {'of the init' if init is not None else 'of ' + scans}; pos_weight "
+            f"{'sqrt(static / moving) pixels of ' + scans if opts['pos_weight'] == 'auto' else 'as given'}")
     bundle["meta"].update({"val_iou_points_knn": point_iou, "training_time_s": round(train_time, 1)})
     bundle["history"] = history.records()
     ckpt.save_best(bundle)

@@ -29,7 +29,10 @@ the run is finished once no validation IoU of the last f of its epochs beat the 
 after at least min_epochs 10: the curve has flattened), lr_drop none (an epoch count E: from epoch
 E + 1 on the learning rate is a tenth of ``lr``, a step decay in one sitting; a resumed run keeps
 the schedule, since it follows the epoch), save_every 20 (steps between saves of ``last.pt``,
-which is also saved at each epoch's end and when ``budget_s`` is up).
+which is also saved at each epoch's end and when ``budget_s`` is up). Domain randomisation, each
+option off unless given (:mod:`mos4d_bench.methods.mos4d.randomise`): ``sensors``, ``val_sensors``,
+``spacings``, ``range_noise``, ``point_dropout``, ``pose_jitter_deg``, ``pose_jitter_m``; the model card
+records them in ``randomisation``.
 
 ``best.pt`` and ``last.pt`` carry the run's history: every sitting's exact command, data, steps
 and wall time, from which the model card is written. ``best.pt`` carries ``settings``: what the
@@ -50,6 +53,7 @@ from mos4d_bench.method import parse_value
 from mos4d_bench.methods.mos4d.loader import ScanCache, augment, window_sample
 from mos4d_bench.methods.mos4d.method import moving_logit
 from mos4d_bench.methods.mos4d.network import MinkUNet14, forward_points, load_checkpoint
+from mos4d_bench.methods.mos4d.randomise import DomainWindows, randomisation
 from mos4d_bench.scoring.confusion import Confusion
 from mos4d_bench.seeding import seed_everything
 from mos4d_bench.training import Checkpointer, TrainConfig, hardware, warmstart, write_model_card
@@ -88,15 +92,20 @@ def train(config: TrainConfig) -> dict[str, Any]:
     seed_everything(config.seed, deterministic=True)
     out = config.out
     out.mkdir(parents=True, exist_ok=True)
-    open_ = config.open
-    train_seqs, val_seqs = [open_(s) for s in config.train], [open_(s) for s in config.val]
-    skip = max(1, round(p["dt"] / train_seqs[0].scan_period))
-    first = (int(p["n_scans"]) - 1) * skip
-    train_ends = [(k, i) for k, seq in enumerate(train_seqs) for i in range(first, len(seq))]
-    val_rng = np.random.default_rng(12345)
-    val_ends = [(k, i) for k, seq in enumerate(val_seqs) for i in range(first, len(seq))]
-    chosen = val_rng.choice(len(val_ends), min(int(p["val_windows"]), len(val_ends)), replace=False)
-    val_ends = [val_ends[j] for j in sorted(chosen)]
+    dr = randomisation(config.params, p["poses"])
+    domain = DomainWindows(config, p, dr) if dr.on else None  # off: the plain path below, unchanged
+    if domain is not None:
+        train_seqs, val_seqs, train_ends, val_ends = domain.train, domain.val, domain.train_ends, domain.val_ends
+    else:
+        open_ = config.open
+        train_seqs, val_seqs = [open_(s) for s in config.train], [open_(s) for s in config.val]
+        skip = max(1, round(p["dt"] / train_seqs[0].scan_period))
+        first = (int(p["n_scans"]) - 1) * skip
+        train_ends = [(k, i) for k, seq in enumerate(train_seqs) for i in range(first, len(seq))]
+        val_rng = np.random.default_rng(12345)
+        val_ends = [(k, i) for k, seq in enumerate(val_seqs) for i in range(first, len(seq))]
+        chosen = val_rng.choice(len(val_ends), min(int(p["val_windows"]), len(val_ends)), replace=False)
+        val_ends = [val_ends[j] for j in sorted(chosen)]
 
     model = build_model(p)
     optimizer = torch.optim.Adam(model.parameters(), lr=float(p["lr"]), weight_decay=float(p["weight_decay"]))
@@ -113,12 +122,17 @@ def train(config: TrainConfig) -> dict[str, Any]:
     scans = ScanCache()  # every scan is read and cropped once, for training and validation windows
 
     def window(seq, end):
+        if domain is not None:
+            return domain.window(seq, end, scans)
         return window_sample(seq, end, int(p["n_scans"]), skip, float(p["max_range"]), p["poses"], scans)
 
     def prepare(indices: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """Reading, stacking, augmenting one window: runs in the loop's worker, one window ahead of the step."""
-        k, end = train_ends[int(indices[0])]
-        points, labels = window(train_seqs[k], end)
+        if domain is not None:  # its spacing and perturbations first, from the same generator
+            points, labels = domain.sample(int(indices[0]), rng, scans)
+        else:
+            k, end = train_ends[int(indices[0])]
+            points, labels = window(train_seqs[k], end)
         if p["loss_scans"] == "current":  # [E]: only the newest scan is supervised
             labels = np.where(points[:, 3] == 0, labels, -1)
         return augment(points, rng), labels
@@ -167,6 +181,8 @@ def train(config: TrainConfig) -> dict[str, Any]:
             "stopped": outcome.stopped if outcome.epochs < epochs else None,
             "validation_curve": [{k: r.get(k) for k in ("epoch", "step", "val_iou")} for r in run.curves.rows],
             "sittings": run.history.records()}
+    if domain is not None:
+        card["randomisation"] = domain.record()
     write_model_card(out / "best", card, "4DMOS (mos4d) weights")
     return card
 
