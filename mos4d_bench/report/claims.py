@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from mos4d_bench.scoring.bootstrap import verdict
@@ -257,12 +258,65 @@ def _prior_choice(ev: Evidence, stem: str) -> str:
     return head + "; ".join(texts)
 
 
+def _spearman(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Rank correlation of the columns' order in each row of ``a`` and ``b`` ((R, M) each; ties share ranks)."""
+    ra = pd.DataFrame(a).rank(axis=1).to_numpy(dtype=float, copy=True)
+    rb = pd.DataFrame(b).rank(axis=1).to_numpy(dtype=float, copy=True)
+    ra -= ra.mean(axis=1, keepdims=True)
+    rb -= rb.mean(axis=1, keepdims=True)
+    den = np.sqrt((ra**2).sum(axis=1) * (rb**2).sum(axis=1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(den > 0, (ra * rb).sum(axis=1) / den, np.nan)
+
+
+def claim_real_ranking(ev: Evidence) -> dict[str, Any]:
+    """Does Table I's ranking of the shipped methods hold on real scans? Spearman's rank correlation of the
+    non-oracle methods' final IoU_MOS on the synthetic state-of-the-art suite and on a real suite serving
+    ``real-ranking``, its interval from both suites' block resamples (drawn independently, paired by index)."""
+    synthetic, why = _suite_for(ev, "state-of-the-art")
+    real = next(iter(ev.serving("real-ranking")), None)
+    if synthetic is None or real is None:
+        return {"verdict": "not run", "source": None,
+                "numbers": why or ("no real suite in this leaderboard (real-sample-v1 needs its data: "
+                                   "`mos4d-bench leaderboard --suites real-sample-v1 --data ROOT`)")}
+    rows = {stem: _ok(ev.boards[stem]) for stem in (synthetic, real)}
+    rows = {stem: r[~r["oracle"].astype(bool)].drop_duplicates("method") for stem, r in rows.items()}
+    methods = sorted(set(rows[synthetic]["method"]) & set(rows[real]["method"]))
+    if len(methods) < 3:
+        return {"verdict": "not run", "source": real,
+                "numbers": f"{len(methods)} method(s) finished on both {synthetic} and {real}; a ranking needs 3"}
+    cells = {stem: [r.set_index("method").loc[m, "cell"] for m in methods] for stem, r in rows.items()}
+    point = _spearman(*(np.array([[float(rows[s].set_index("method").loc[m, "iou_final"]) for m in methods]])
+                        for s in (synthetic, real)))[0]
+    scans = [ev.scans.get(s) for s in (synthetic, real)]
+    text = ", ".join(f"{m} {rows[synthetic].set_index('method').loc[m, 'iou_final']:.3f} -> "
+                     f"{rows[real].set_index('method').loc[m, 'iou_final']:.3f}" for m in methods)
+    if any(sc is None or not all(c in sc.counts for c in cells[s]) for sc, s in zip(scans, (synthetic, real))):
+        return {"verdict": "inconclusive", "source": real,
+                "numbers": f"Spearman {point:+.3f} over {len(methods)} methods (no per-scan counts: no interval); "
+                           f"{text}"}
+    draws = [np.stack([sc.resampled(c) for c in cells[s]], axis=1) for sc, s in zip(scans, (synthetic, real))]
+    n = min(len(d) for d in draws)
+    rho = _spearman(draws[0][:n], draws[1][:n])
+    level = ev.reports[real].bootstrap.level
+    lo, hi = (float(v) for v in np.nanpercentile(rho, [50 * (1 - level), 50 * (1 + level)]))
+    return {"verdict": verdict(lo, hi), "source": real,
+            "numbers": (f"Spearman rank correlation {point:+.3f} [{lo:+.3f}, {hi:+.3f}] over {len(methods)} methods "
+                        f"({synthetic} -> {real}, final IoU_MOS): {text}")}
+
+
 CLAIMS = {
     "state-of-the-art": ("(i) 4DMOS segments moving objects better than the state of the art", claim_state_of_the_art),
     "generalization": ("(ii) it generalizes to an unseen environment without re-training", claim_generalization),
     "receding-horizon": ("(iii) the receding horizon with the binary Bayes filter improves the segmentation",
                          claim_receding_bayes),
+    "real-ranking": ("(iv) beyond the paper: Table I's ranking of the shipped methods holds on real scans",
+                     claim_real_ranking),
 }
+
+
+# Claims that read the suites of other claims too: (iv) compares the real ranking with Table I's.
+RESTS_ON = {"real-ranking": ("state-of-the-art",)}
 
 
 def check_claims(ev: Evidence) -> list[dict[str, Any]]:

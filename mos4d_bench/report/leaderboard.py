@@ -21,7 +21,7 @@ from typing import Any
 
 import pandas as pd
 
-from mos4d_bench.report.claims import Evidence, write_claims
+from mos4d_bench.report.claims import RESTS_ON, Evidence, write_claims
 from mos4d_bench.report.reproduce import TOLERANCE, compare_boards
 from mos4d_bench.report.suite_report import LeaderboardError, check_report, write_suite_report
 from mos4d_bench.scoring.bootstrap import Bootstrap
@@ -180,6 +180,8 @@ def build(suites: list[str] | None = None, out: str | Path = "leaderboard", runs
     entries.sort(key=lambda e: (e["order"], e["stem"]))  # as the default leaderboard orders suites
     # A claim resting on a kept suite without per-scan counts cannot be judged again: its line stays.
     unjudged = {claim: suite.stem for suite in kept if suite.stem not in scans for claim in suite.report.claims}
+    for claim, needs in RESTS_ON.items():  # a claim that also reads another claim's suite
+        unjudged.update({claim: unjudged[n] for n in needs if n in unjudged and claim not in unjudged})
     for claim, stem in sorted(unjudged.items()):
         if on_note:
             on_note(f"{out / 'claims.md'}: claim {claim!r} kept as committed: it rests on {stem}, whose per-scan "

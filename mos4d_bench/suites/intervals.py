@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from mos4d_bench.scoring.bootstrap import Bootstrap, interval, paired_difference, resample_weights
+from mos4d_bench.scoring.bootstrap import Bootstrap, interval, paired_difference, resample_weights, resampled_iou
 from mos4d_bench.suites.census import CensusError
 from mos4d_bench.suites.files import slug
 from mos4d_bench.suites.restore import RESTORED_COUNTS
@@ -72,6 +72,10 @@ class SuiteScans:
 
     def interval(self, cell_id: str, mode: str = "final") -> tuple[float, float, float]:
         return interval(*self.arrays(cell_id, mode), self._weights, self.boot.level)
+
+    def resampled(self, cell_id: str, mode: str = "final") -> np.ndarray:
+        """(resamples,) IoU_MOS of the cell on each of the suite's resamples (NaN where a union is empty)."""
+        return resampled_iou(*self.arrays(cell_id, mode), self._weights)
 
     def difference(self, a: str, b: str, mode: str = "final") -> tuple[float, float, float]:
         """IoU of ``a`` minus IoU of ``b``, with its paired interval."""
