@@ -181,7 +181,9 @@ def build(suites: list[str] | None = None, out: str | Path = "leaderboard", runs
     # A claim resting on a kept suite without per-scan counts cannot be judged again: its line stays.
     unjudged = {claim: suite.stem for suite in kept if suite.stem not in scans for claim in suite.report.claims}
     for claim, needs in RESTS_ON.items():  # a claim that also reads another claim's suite
-        unjudged.update({claim: unjudged[n] for n in needs if n in unjudged and claim not in unjudged})
+        found = [unjudged[n] for n in needs if n in unjudged]
+        if found and claim not in unjudged:
+            unjudged[claim] = found[0]
     for claim, stem in sorted(unjudged.items()):
         if on_note:
             on_note(f"{out / 'claims.md'}: claim {claim!r} kept as committed: it rests on {stem}, whose per-scan "
