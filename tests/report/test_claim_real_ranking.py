@@ -1,7 +1,5 @@
 """Claim (iv): the synthetic table's ranking against a real suite's, as a rank correlation with an interval."""
 
-import textwrap
-
 import numpy as np
 from typer.testing import CliRunner
 

@@ -59,8 +59,8 @@ def test_leaderboard_writes_tables_plots_claims_and_index_then_gathers(tmp_path)
         assert (out / name).is_file(), name
     md = (out / "toy-sweep.md").read_text()
     for text in ("# Toy sweep", "Fig. 4", "- dataset: `", "- code: git ", "torch ", "- date: 20", "version 2",
-                 "| rank | cell | iou_final | iou_final_one-seq | delta_iou_final | fp_static_share | fp_static_share_online "
-                 "| status |", "oracle (oracle)"):
+                 "| rank | cell | iou_final | iou_final_one-seq | delta_iou_final | fp_static_share | "
+                 "fp_static_share_online | status |", "oracle (oracle)"):
         assert text in md, text
     table = pd.read_csv(out / "toy-sweep.csv")
     assert {"param.p", "param.seed", "iou_final_one-seq", "delta_iou_final"} <= set(table.columns)

@@ -36,7 +36,8 @@ def test_the_table_gets_fp_static_share_from_each_cells_fp_over_the_static_point
     for cell in ("random_p=0.1", "random_p=0.5", "oracle", "static"):
         summary = read_json(tmp / "out" / cell / "summary.json")
         assert rows.loc[cell, "fp_static_share"] == pytest.approx(summary["fp"] / static)
-        assert rows.loc[cell, "fp_static_share_lo"] <= rows.loc[cell, "fp_static_share"] <= rows.loc[cell, "fp_static_share_hi"]
+        lo, share, hi = (rows.loc[cell, f"fp_static_share{end}"] for end in ("_lo", "", "_hi"))
+        assert lo <= share <= hi
         online = sum(read_json(tmp / "out" / cell / f"seq_{s}" / "summary.json")["online"]["fp"] for s in ("00", "01"))
         assert rows.loc[cell, "fp_static_share_online"] == pytest.approx(online / static)
     assert rows.loc["oracle", "fp_static_share"] == 0.0 and rows.loc["static", "fp_static_share"] == 0.0
@@ -98,7 +99,8 @@ def test_leaderboard_commits_the_census_and_check_names_a_stale_one(tmp_path):
     committed = tmp_path / "lb" / "mine-v1.census.csv.gz"
     table, identity = read_census(committed)
     assert len(table) == 4 and identity["sha256"]
-    header = next(line for line in (tmp_path / "lb" / "mine-v1.md").read_text().splitlines() if line.startswith("| rank"))
+    md = (tmp_path / "lb" / "mine-v1.md").read_text()
+    header = next(line for line in md.splitlines() if line.startswith("| rank"))
     assert "| iou_online | fp_static_share | fp_static_share_online |" in header
     assert CliRunner().invoke(app, ["leaderboard", "--check", *common]).exit_code == 0
     write_census(table, {**identity, "sha256": "0" * 16}, committed)
