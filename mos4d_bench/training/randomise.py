@@ -140,8 +140,9 @@ class Randomisation:
             block["val_sensors"] = list(self.val_sensors)
         if self.spacings:
             block["spacings_s"] = {"set": list(self.spacings),
-                                   "draw": "uniform over the set's values the sequence's scan period reaches "
-                                           "(a multiple within 10 %) and the sample's scans fit"}
+                                   "draw": "uniform over the set's values (a repeated one weighs more) that the "
+                                           "sequence's scan period reaches (a multiple within 10 %) and the sample's "
+                                           "scans fit"}
         for key in RANGES:
             value = getattr(self, key)
             if value is not None:
