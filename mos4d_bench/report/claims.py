@@ -24,47 +24,16 @@ says it serves a claim (``[report] claims = [...]``) and is on a test split
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
+from mos4d_bench.report.evidence import Evidence, _ok, _rivals, _role, _suite_for
+from mos4d_bench.report.real_ranking import claim_real_ranking
 from mos4d_bench.scoring.bootstrap import verdict
 from mos4d_bench.suites.board import ran_settings
 from mos4d_bench.suites.intervals import SuiteScans
-from mos4d_bench.suites.spec import ReportSpec
-
-
-@dataclass
-class Evidence:
-    """What claims are judged on: each suite's table, ``[report]`` and per-scan counts, by file stem."""
-
-    boards: dict[str, pd.DataFrame]
-    reports: dict[str, ReportSpec]
-    scans: dict[str, SuiteScans] = field(default_factory=dict)
-
-    def serving(self, claim: str) -> list[str]:
-        return [stem for stem, report in self.reports.items() if stem in self.boards and claim in report.claims]
-
-
-def _ok(board: pd.DataFrame | None) -> pd.DataFrame:
-    if board is None or board.empty:
-        return pd.DataFrame(columns=["cell", "method", "iou_final", "oracle", "role"])
-    ok = board[board["status"] == "ok"].copy()
-    ok["iou_final"] = pd.to_numeric(ok["iou_final"], errors="coerce")
-    ok["iou_online"] = pd.to_numeric(ok.get("iou_online"), errors="coerce")
-    return ok[ok["iou_final"].notna()]
-
-
-def _role(rows: pd.DataFrame, role: str) -> pd.DataFrame:
-    return rows[rows["role"] == role] if "role" in rows else rows.iloc[0:0]
-
-
-def _rivals(rows: pd.DataFrame, role: str) -> pd.DataFrame:
-    found = _role(rows, role)
-    return found[~found["oracle"].astype(bool)] if "oracle" in found else found
 
 
 def _not_run(board: pd.DataFrame | None, role: str, suite: str) -> str:
@@ -106,27 +75,6 @@ def _against(ev: Evidence, stem: str, mine: pd.Series, rivals: pd.DataFrame) -> 
     if "does not hold" in verdicts:
         return "does not hold", texts
     return ("holds" if verdicts and all(v == "holds" for v in verdicts) else "inconclusive"), texts
-
-
-def complete(board: pd.DataFrame) -> bool:
-    """Every cell with a part in the claims (a ``role``) finished under the current code: a table with a
-    partial, not run, stale or failed one of them is read by no claim while another can serve it."""
-    if "role" not in board or "status" not in board:
-        return False
-    roles = board[board["role"].notna()]
-    return not roles.empty and bool((roles["status"] == "ok").all())
-
-
-def _suite_for(ev: Evidence, claim: str) -> tuple[str | None, str | None]:
-    """(the first complete test suite serving ``claim``, else the first test suite serving it; or None with
-    the reason)."""
-    names = ev.serving(claim)
-    if not names:
-        return None, "no suite in this leaderboard declares this claim"
-    tested = [n for n in names if ev.reports[n].split == "test"]
-    if not tested:
-        return None, f"{', '.join(names)} declare it but none is on a test split ([report] split = \"test\")"
-    return ([n for n in tested if complete(ev.boards[n])] or tested)[0], None
 
 
 def _header(ev: Evidence, stem: str) -> str:
@@ -256,53 +204,6 @@ def _prior_choice(ev: Evidence, stem: str) -> str:
             texts.append(line + f"; best on test {x} {best['swept']} {best['iou_final']:.4f} (no per-scan counts)")
     head = f"Fig. 4 on test ({stem}), the prior chosen on validation ({chosen_on}) per window variant: "
     return head + "; ".join(texts)
-
-
-def _spearman(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Rank correlation of the columns' order in each row of ``a`` and ``b`` ((R, M) each; ties share ranks)."""
-    ra = pd.DataFrame(a).rank(axis=1).to_numpy(dtype=float, copy=True)
-    rb = pd.DataFrame(b).rank(axis=1).to_numpy(dtype=float, copy=True)
-    ra -= ra.mean(axis=1, keepdims=True)
-    rb -= rb.mean(axis=1, keepdims=True)
-    den = np.sqrt((ra**2).sum(axis=1) * (rb**2).sum(axis=1))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(den > 0, (ra * rb).sum(axis=1) / den, np.nan)
-
-
-def claim_real_ranking(ev: Evidence) -> dict[str, Any]:
-    """Does Table I's ranking of the shipped methods hold on real scans? Spearman's rank correlation of the
-    non-oracle methods' final IoU_MOS on the synthetic state-of-the-art suite and on a real suite serving
-    ``real-ranking``, its interval from both suites' block resamples (drawn independently, paired by index)."""
-    synthetic, why = _suite_for(ev, "state-of-the-art")
-    real = next(iter(ev.serving("real-ranking")), None)
-    if synthetic is None or real is None:
-        return {"verdict": "not run", "source": None,
-                "numbers": why or ("no real suite in this leaderboard (real-sample-v1 needs its data: "
-                                   "`mos4d-bench leaderboard --suites real-sample-v1 --data ROOT`)")}
-    rows = {stem: _ok(ev.boards[stem]) for stem in (synthetic, real)}
-    rows = {stem: r[~r["oracle"].astype(bool)].drop_duplicates("method") for stem, r in rows.items()}
-    methods = sorted(set(rows[synthetic]["method"]) & set(rows[real]["method"]))
-    if len(methods) < 3:
-        return {"verdict": "not run", "source": real,
-                "numbers": f"{len(methods)} method(s) finished on both {synthetic} and {real}; a ranking needs 3"}
-    cells = {stem: [r.set_index("method").loc[m, "cell"] for m in methods] for stem, r in rows.items()}
-    point = _spearman(*(np.array([[float(rows[s].set_index("method").loc[m, "iou_final"]) for m in methods]])
-                        for s in (synthetic, real)))[0]
-    scans = [ev.scans.get(s) for s in (synthetic, real)]
-    text = ", ".join(f"{m} {rows[synthetic].set_index('method').loc[m, 'iou_final']:.3f} -> "
-                     f"{rows[real].set_index('method').loc[m, 'iou_final']:.3f}" for m in methods)
-    if any(sc is None or not all(c in sc.counts for c in cells[s]) for sc, s in zip(scans, (synthetic, real))):
-        return {"verdict": "inconclusive", "source": real,
-                "numbers": f"Spearman {point:+.3f} over {len(methods)} methods (no per-scan counts: no interval); "
-                           f"{text}"}
-    draws = [np.stack([sc.resampled(c) for c in cells[s]], axis=1) for sc, s in zip(scans, (synthetic, real))]
-    n = min(len(d) for d in draws)
-    rho = _spearman(draws[0][:n], draws[1][:n])
-    level = ev.reports[real].bootstrap.level
-    lo, hi = (float(v) for v in np.nanpercentile(rho, [50 * (1 - level), 50 * (1 + level)]))
-    return {"verdict": verdict(lo, hi), "source": real,
-            "numbers": (f"Spearman rank correlation {point:+.3f} [{lo:+.3f}, {hi:+.3f}] over {len(methods)} methods "
-                        f"({synthetic} -> {real}, final IoU_MOS): {text}")}
 
 
 CLAIMS = {

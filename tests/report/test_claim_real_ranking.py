@@ -4,7 +4,7 @@ import numpy as np
 from typer.testing import CliRunner
 
 from mos4d_bench.cli import app
-from mos4d_bench.report.claims import _spearman
+from mos4d_bench.report.real_ranking import _spearman
 from mos4d_bench.testing import write_toy_sequence
 
 SUITE = """

@@ -3,7 +3,7 @@ claim while another test suite serving it is complete (the large Table I while i
 
 import pandas as pd
 
-from mos4d_bench.report.claims import Evidence, _suite_for, complete
+from mos4d_bench.report.evidence import Evidence, _suite_for, complete
 from mos4d_bench.suites.spec import ReportSpec
 
 
