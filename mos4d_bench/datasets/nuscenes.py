@@ -3,7 +3,7 @@
 ``sequence`` is a scene name (``scene-0061``); its ``LIDAR_TOP`` sweeps in order, from the
 scene's first keyframe, with the LiDAR->world pose ``ego_pose @ calibrated_sensor`` (as
 :attr:`Scan.pose`) and the sweep's timestamp (seconds since the first). The points are the
-devkit's ``LidarPointCloud`` (x, y, z, intensity).
+devkit's ``LidarPointCloud`` (x, y, z, intensity); intensity 0..255 becomes remission 0..1.
 
 MOS labels (keyframes only, from the annotation boxes): a point inside a box whose attribute is
 ``vehicle.moving``, ``cycle.with_rider`` or ``pedestrian.moving`` is moving, every other point of
@@ -27,6 +27,7 @@ from mos4d_bench.types import EXPORT_MOVING, EXPORT_STATIC, IGNORE, Scan
 
 MOVING_ATTRIBUTES = ("vehicle.moving", "cycle.with_rider", "pedestrian.moving")
 CHANNEL = "LIDAR_TOP"
+INTENSITY_MAX = 255.0  # LIDAR_TOP's intensity range
 NUSCENES_POLICY = LabelPolicy("nuscenes-mos (boxes: vehicle.moving, cycle.with_rider, pedestrian.moving)",
                               ignore_ids=(0,))
 _DATABASES: dict[tuple[str, str], Any] = {}  # (root, version) -> NuScenes: the tables load once per process
@@ -127,8 +128,9 @@ class NuscenesSequence(Sequence):
         except ValueError as exc:
             raise DatasetError(f"{path}: not a nuScenes LiDAR file ({exc})") from None
         points = np.ascontiguousarray(cloud[:3].T, dtype=np.float32)
-        scan = Scan(index=self.frames[i], timestamp=timestamp, points=points,
-                    remission=np.ascontiguousarray(cloud[3], dtype=np.float32), pose=pose)
+        # nuScenes intensity is 0..255; remission is 0..1 in every other reader (and what lmnet was trained on).
+        remission = np.ascontiguousarray(cloud[3], dtype=np.float32) / np.float32(INTENSITY_MAX)
+        scan = Scan(index=self.frames[i], timestamp=timestamp, points=points, remission=remission, pose=pose)
         if record["is_key_frame"]:
             scan.semantic = self._keyframe_ids(record["token"], points)
             scan.labels = self.label_policy(scan.semantic)
