@@ -97,16 +97,21 @@ def read_census(path: str | Path) -> tuple[pd.DataFrame, dict[str, Any]] | None:
 
 
 def suite_census(suite: Suite, committed: str | Path | None, data: str | Path | None = None,
-                 count: bool = True, on_note: Callable[[str], None] | None = None) -> pd.DataFrame | None:
+                 count: bool = True, on_note: Callable[[str], None] | None = None,
+                 also: str | Path | None = None) -> pd.DataFrame | None:
     """The suite's census: the committed one while its identity is current, else counted from the data.
 
-    ``count=False`` (a gather without running) takes only a current committed census. A census that
-    cannot be counted (the data is not there) is None: the tables then show no ``fp_static_share``.
+    ``also``: another census to take when current (a suite run's own ``census.csv.gz``), copied to
+    ``committed``. ``count=False`` (a gather without running) counts nothing. A census that cannot
+    be counted (the data is not there) is None: the tables then show no ``fp_static_share``.
     """
     identity = census_identity(suite)
-    found = read_census(committed) if committed else None
-    if found is not None and found[1].get("sha256") == identity["sha256"]:
-        return found[0]
+    for path in (committed, also):
+        found = read_census(path) if path else None
+        if found is not None and found[1].get("sha256") == identity["sha256"]:
+            if committed and path != committed:
+                write_census(found[0], identity, committed)
+            return found[0]
     if not count:
         return None
     try:

@@ -126,4 +126,6 @@ def gather_suite(suite: Suite, out: str | Path, data: str | Path | None = None,
     cells = expand_cells(suite, out, data, resolve=False)
     if not any(c.folder.is_dir() for c in cells):
         return None
-    return suite_board(suite, cells, suite_census(suite, census or Path(out) / "census.csv.gz", data, count=False))
+    labels = suite_census(suite, census or Path(out) / "census.csv.gz", data, count=False,
+                          also=Path(out) / "census.csv.gz")
+    return suite_board(suite, cells, labels)
