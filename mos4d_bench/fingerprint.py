@@ -133,12 +133,15 @@ def source_closure(roots: list[str]) -> list[str]:
     return sorted(seen)
 
 
-def code_fingerprint(roots: list[str]) -> dict[str, Any]:
+def code_fingerprint(roots: list[str], within: str | None = None) -> dict[str, Any]:
     """``{"sha256", "modules"}``: the hash over the sources of :func:`source_closure`.
 
-    Docstrings and comments are excluded.
+    Docstrings and comments are excluded. ``within``: only the modules of that package (e.g. the
+    ``mos4d_bench.maps`` part of a map evaluation, whose other imports a cell's code part covers).
     """
     modules = source_closure(roots)
+    if within is not None:
+        modules = [m for m in modules if m == within or m.startswith(within + ".")]
     digest = hashlib.sha256()
     for name in modules:
         path = _origin(name)

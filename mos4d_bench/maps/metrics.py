@@ -66,6 +66,52 @@ def removed(gt_xyz: np.ndarray, cleaned_xyz: np.ndarray, match: float = DEFAULT_
     return distance > float(match)
 
 
+def removed_where_dropped(gt_xyz: np.ndarray, dropped: np.ndarray, cleaned_xyz: np.ndarray,
+                          match: float = DEFAULT_MATCH) -> np.ndarray:
+    """:func:`removed` for a ground-truth map whose points the method kept are in the cleaned map as they are
+    (the same float32 coordinates: no voxel grid), so only the ``dropped`` ones need looking up.
+
+    A kept point lies at distance 0 from itself: kept. A dropped one looks up its nearest cleaned point
+    among those in its cell or the 26 around it (cells of side >= 2 ``match``, so none within ``match`` is
+    missed, rounding included): the flags are :func:`removed`'s, at the cost of the dropped points and one
+    pass over the map instead of a k-d tree of the whole map.
+    """
+    gt_xyz = np.asarray(gt_xyz).reshape(-1, 3)
+    cleaned_xyz = np.asarray(cleaned_xyz).reshape(-1, 3)
+    out = np.zeros(len(gt_xyz), bool)
+    query = np.flatnonzero(np.asarray(dropped, bool))
+    if not len(query) or not len(cleaned_xyz):
+        out[query] = True
+        return out
+    side = max(2 * float(match), 0.2)
+    points = gt_xyz[query].astype(np.float64)
+    cells_q = np.floor(points / side).astype(np.int64)
+    cells_c = np.floor(cleaned_xyz * np.float32(1 / side)).astype(np.int64)
+    base = np.minimum(cells_q.min(0), cells_c.min(0)) - 1
+    span = np.maximum(cells_q.max(0), cells_c.max(0)) - base + 2
+    if (span >= 1 << 21).any():  # too far apart for a packed key: the whole map
+        out[query] = removed(points, cleaned_xyz, match)
+        return out
+    cells_q -= base
+    cells_c -= base
+    around = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)], np.int64)
+    near = np.unique(_packed(np.unique(cells_q, axis=0)[:, None, :] + around[None]))
+    keys = _packed(cells_c)
+    at = np.minimum(np.searchsorted(near, keys), len(near) - 1)
+    candidates = cleaned_xyz[near[at] == keys].astype(np.float64)
+    if not len(candidates):
+        out[query] = True
+        return out
+    distance, _ = cKDTree(candidates, balanced_tree=False, compact_nodes=False).query(points, k=1)
+    out[query] = distance > float(match)
+    return out
+
+
+def _packed(cells: np.ndarray) -> np.ndarray:
+    """Non-negative integer cells (..., 3) below 2**21 as one int64 each."""
+    return (cells[..., 0] << 42) | (cells[..., 1] << 21) | cells[..., 2]
+
+
 def percent(part: int, whole: int) -> float | None:
     return 100.0 * part / whole if whole else None
 

@@ -46,7 +46,7 @@ def check(out: str | Path = "leaderboard", suites: list[str] | None = None,
                             f"{FIXES['run'].format(suite=stem)}")
         for cell in expand_cells(suite, out / ".check", resolve=False):
             row = committed.rows.get(cell.id)
-            found = verdict(cell, row, committed.counts.get(cell.id))
+            found = verdict(cell, row, committed.counts.get(cell.id), committed.units.get(cell.id))
             if found.action == "current":
                 continue
             commit = row.get("commit") if row and isinstance(row.get("commit"), str) else None

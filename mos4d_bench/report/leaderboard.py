@@ -29,6 +29,7 @@ from mos4d_bench.suites import expand_cells, find_suite, load_suite, run_suite, 
 from mos4d_bench.suites.board import with_params
 from mos4d_bench.suites.census import CENSUS_SUFFIX
 from mos4d_bench.suites.intervals import SuiteScans, read_scans, suite_scans
+from mos4d_bench.suites.maps import UNITS_SUFFIX, SuiteMaps, suite_maps
 from mos4d_bench.suites.partial import ledger_dir, restore_partial, write_partial
 from mos4d_bench.suites.restore import restore_cells
 from mos4d_bench.suites.run import gather_suite
@@ -154,10 +155,13 @@ def build(suites: list[str] | None = None, out: str | Path = "leaderboard", runs
         committed = committed_board(out, stem)
         if committed is not None and on_note:  # before the rebuilt table replaces it
             on_note(compare_boards(committed, board).describe(f"{out / stem}.csv"))
-        written += write_suite_report(suite, board, out, runs / stem, other, data, scans[stem])
+        units = maps_of(suite, board, runs / stem) if suite.maps else None
+        written += write_suite_report(suite, board, out, runs / stem, other, data, scans[stem], units)
         written.append(scans[stem].write(out / f"{stem}{SCANS_SUFFIX}"))
         if (out / f"{stem}{CENSUS_SUFFIX}").is_file():
             written.append(out / f"{stem}{CENSUS_SUFFIX}")
+        if units is not None:  # a map-scored suite's per-unit counts, its map intervals' ground
+            written.append(units.write(out / f"{stem}{UNITS_SUFFIX}"))
         if write_partial(suite, dict(zip(board["cell"], board["status"])), runs / stem, out):
             written.append(ledger_dir(out, stem))
         entries.append(_entry(suite, board))
@@ -213,6 +217,12 @@ def committed_board(out: Path, stem: str) -> pd.DataFrame | None:
     if "oracle" in board:
         board["oracle"] = board["oracle"].fillna(False).astype(bool)
     return board
+
+
+def maps_of(suite: Suite, board: pd.DataFrame, run_dir: Path) -> SuiteMaps:
+    """The per-unit map counts of a map-scored suite's finished cells in ``run_dir``."""
+    ok = set(board.loc[board["status"] == "ok", "cell"]) if "status" in board else set()
+    return suite_maps(suite, expand_cells(suite, run_dir, resolve=False), ok)
 
 
 def scans_of(suite: Suite, board: pd.DataFrame, run_dir: Path) -> SuiteScans:

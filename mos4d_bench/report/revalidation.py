@@ -53,7 +53,7 @@ def _restore_suite(suite: Suite, runs: Path, committed: Committed, data: str | P
             fingerprint, figures = updates[cell.id]
             write_restored(replace(cell, fingerprint=fingerprint), committed, figures)
         elif finished:
-            now = verdict(cell, row, committed.counts.get(cell.id)).action == "current"
+            now = verdict(cell, row, committed.counts.get(cell.id), committed.units.get(cell.id)).action == "current"
             write_restored(cell if now else replace(cell, fingerprint=ran_fingerprint(row)), committed)
         elif row.get("status") == "failed":
             write_json(cell.folder / "error.json", {"status": "failed", "error": row.get("error"),
@@ -76,7 +76,8 @@ def revalidate(suites: list[str] | None = None, out: str | Path = "leaderboard",
     for stem, suite in chosen.items():
         committed = Committed.read(out / f"{stem}.csv", out / f"{stem}{SCANS_SUFFIX}")
         todo = [c for c in expand_cells(suite, work / stem, data, resolve=False)
-                if verdict(c, committed.rows.get(c.id), committed.counts.get(c.id)).action == "revalidate"]
+                if verdict(c, committed.rows.get(c.id), committed.counts.get(c.id),
+                           committed.units.get(c.id)).action == "revalidate"]
         if not todo:
             continue
         by_id = {c.id: c for c in expand_cells(suite, work / stem, data)}  # builds a synthetic world if needed

@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from mos4d_bench.provenance import git_commit, machine, package_versions
+from mos4d_bench.report.map_report import map_figures, map_lines, shown_maps
 from mos4d_bench.report.published import comparison, published_lines, published_rows, with_published_rows
 from mos4d_bench.results import read_json
 from mos4d_bench.sim.world import WORLD_VERSION
@@ -25,6 +26,7 @@ from mos4d_bench.suites.by_range import range_table, write_range_table
 from mos4d_bench.suites.census import CENSUS_SUFFIX, suite_census
 from mos4d_bench.suites.files import expand_cells
 from mos4d_bench.suites.intervals import FP_SHARE, SuiteScans
+from mos4d_bench.suites.maps import SuiteMaps
 from mos4d_bench.suites.models import shown_path
 from mos4d_bench.suites.spec import Compare, Paired, ReportSpec, Suite
 from mos4d_bench.viz.plots import grid_bar_chart
@@ -215,8 +217,8 @@ def paired_lines(board: pd.DataFrame, scans: SuiteScans | None, spec: Paired) ->
 
 def write_suite_report(suite: Suite, board: pd.DataFrame, out: Path, run_dir: Path,
                        compare_board: pd.DataFrame | None = None, data: str | Path | None = None,
-                       scans: SuiteScans | None = None) -> list[Path]:
-    """``NAME.csv``, ``NAME.md``, ``NAME.png`` (and ``NAME-sweep.png``) in ``out``."""
+                       scans: SuiteScans | None = None, maps: SuiteMaps | None = None) -> list[Path]:
+    """``NAME.csv``, ``NAME.md``, ``NAME.png`` (and ``NAME-sweep.png``; a map-scored suite's ``NAME-map.png``)."""
     report = check_report(suite)
     stem = suite.stem
     out.mkdir(parents=True, exist_ok=True)
@@ -231,8 +233,8 @@ def write_suite_report(suite: Suite, board: pd.DataFrame, out: Path, run_dir: Pa
             columns[at:at] = [f"{col}_{label}", f"delta_{col}"]
     written = [out / f"{stem}.csv", out / f"{stem}.md"]
     board.to_csv(written[0], index=False)
-    figures = []
-    if "iou_final" in board and pd.to_numeric(board["iou_final"], errors="coerce").notna().any():
+    figures = map_figures(suite, board, out, run_dir) if suite.maps else []
+    if not suite.maps and "iou_final" in board and pd.to_numeric(board["iou_final"], errors="coerce").notna().any():
         bar = grid_bar_chart(board, out / f"{stem}.png", title=report.title)
         figures += [bar] if bar else []
     if report.sweep:
@@ -249,6 +251,7 @@ def write_suite_report(suite: Suite, board: pd.DataFrame, out: Path, run_dir: Pa
         lines.append(f"- poses: {'; '.join(sorted(set(board['pose_source'].dropna().astype(str)))) or 'none'}")
     lines += interval_lines(suite, board, scans)
     lines += fp_share_lines(suite, board)
+    lines += map_lines(suite, maps) if suite.maps else []
     lines += revalidation_lines(board)
     if report.split:
         lines.append(f"- split: {report.split}")
@@ -257,7 +260,7 @@ def write_suite_report(suite: Suite, board: pd.DataFrame, out: Path, run_dir: Pa
         lines += [f"**{failed} cell(s) failed, stale or not run** (the error column says why: e.g. weights not "
                   "trained yet, or the code changed since the cell ran).", ""]
         columns += [] if "error" in columns else ["error"]
-    shown = with_interval_text(board, columns)
+    shown = with_interval_text(shown_maps(board) if suite.maps else board, columns)
     if "method" not in columns:  # to_markdown marks oracles and imported rows in the method column
         for mark in ("oracle", "imported"):
             if mark in shown:

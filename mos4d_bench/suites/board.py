@@ -26,18 +26,18 @@ LEADERBOARD_COLUMNS = [
 ]
 
 
-def leaderboard(rows: list[dict[str, Any]]) -> pd.DataFrame:
-    """Rows sorted by final IoU (failed cells last), ranked, oracle rows marked."""
+def leaderboard(rows: list[dict[str, Any]], by: str = "iou_final") -> pd.DataFrame:
+    """Rows sorted by final IoU, or the column ``by`` (failed cells last), ranked, oracle rows marked."""
     df = pd.DataFrame(rows)
     if df.empty:
         return df
-    for col in ("iou_final", "oracle", "status"):
+    for col in (by, "iou_final", "oracle", "status"):
         if col not in df:
             df[col] = None
     df["oracle"] = df["oracle"].fillna(False).astype(bool)
     df["imported"] = df["imported"].fillna(False).astype(bool) if "imported" in df else False
     ok = df["status"].fillna("ok") == "ok"
-    df = pd.concat([df[ok].sort_values("iou_final", ascending=False, kind="stable"), df[~ok]], ignore_index=True)
+    df = pd.concat([df[ok].sort_values(by, ascending=False, kind="stable"), df[~ok]], ignore_index=True)
     df.insert(0, "rank", range(1, len(df) + 1))
     return df[[c for c in LEADERBOARD_COLUMNS if c in df] + [c for c in df if c not in LEADERBOARD_COLUMNS]]
 

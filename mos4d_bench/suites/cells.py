@@ -27,6 +27,7 @@ from mos4d_bench.run_census import add_fp_shares
 from mos4d_bench.runner import run
 from mos4d_bench.scoring.census import CensusCapture
 from mos4d_bench.scoring.submission import write_submission_zip
+from mos4d_bench.suites import maps as map_units
 from mos4d_bench.suites.files import slug
 from mos4d_bench.suites.identity import cell_state, method_params, same_config
 from mos4d_bench.suites.models import missing_models, shown_path
@@ -89,9 +90,13 @@ def run_sequence(cell: Cell, name: str, method: Any = None, logger: Any = None, 
     seq = open_sequence(ds.root, name, format=ds.format, frames=ds.frames_of(name), poses=ds.poses or "file",
                         **ds.options)
     run_logger = logger.for_run(f"{cell.id}/{name}") if logger is not None else None
-    census = CensusCapture(ev.min_range, max_range)  # counts the labels in the same pass: compare's fp share
+    labels = map_units.FinalLabels() if cell.maps else None  # a map-scored cell also keeps the final labels
+    # counts the labels in the same pass (compare's fp share), and hands the map-scored cell's labels on
+    census = CensusCapture(ev.min_range, max_range, then=labels)
     summary = run(method, seq, out=seq_dir, min_range=ev.min_range, max_range=max_range,
                   export_predictions=cell.export_predictions, logger=run_logger, seed=cell.seed, capture=census)
+    if cell.maps:
+        summary["maps"] = map_units.evaluate(cell, seq, labels, seq_dir)
     summary.update(level="sequence", cell=cell.to_dict())
     write_json(Path(seq_dir) / "summary.json", summary)
     return add_fp_shares(seq_dir, summary, census.rows)
@@ -106,6 +111,8 @@ def finish_cell(cell: Cell) -> Path:
         raise RuntimeError(f"sequences {unfinished} of cell {cell.id} have no summary")
     summaries = [read_json(sequence_dir(cell, n) / "summary.json") for n in names]
     total = aggregate(summaries, [sequence_dir(cell, n) / "per_scan.csv" for n in names])
+    if cell.maps:
+        total["maps"] = map_units.cell_maps(cell)
     total.update(level="cell", status="ok", cell=cell.to_dict(),
                  provenance={**provenance(cell.seed), "git_commit": started_commit()},
                  suite=cell.suite, seed=cell.seed)
@@ -180,7 +187,8 @@ def ran_identity(fingerprint: dict[str, Any]) -> dict[str, Any]:
     """The fingerprint a row's numbers were made under, whole and in parts: ``ran_code`` (the code's) and
     ``ran_inputs`` (its weights and folders), so that ``leaderboard --check`` can tell a cell whose code alone
     moved (revalidate it) from one whose inputs changed (re-run it)."""
-    inputs = {"weights": fingerprint.get("weights") or [], "folders": fingerprint.get("folders") or []}
+    inputs = {"weights": fingerprint.get("weights") or [], "folders": fingerprint.get("folders") or [],
+              **({"maps": fingerprint["maps"]} if fingerprint.get("maps") else {})}  # a map-scored cell's evaluation
     return {"ran_fingerprint": fingerprint.get("sha256"), "ran_code": fingerprint.get("code"),
             "ran_inputs": json.dumps(inputs, sort_keys=True) if "weights" in fingerprint else None}
 
@@ -194,7 +202,7 @@ def ran_fingerprint(row: dict[str, Any]) -> dict[str, Any]:
         inputs = None
     if isinstance(row.get("ran_code"), str) and isinstance(inputs, dict):
         fingerprint.update(code=row["ran_code"], weights=inputs.get("weights") or [],
-                           **({"folders": inputs["folders"]} if inputs.get("folders") else {}))
+                           **{k: inputs[k] for k in ("folders", "maps") if inputs.get(k)})
     return fingerprint
 
 
@@ -228,6 +236,8 @@ def cell_row(cell: Cell) -> dict[str, Any]:
         error = stale_error(state, commit)
         imported = {"imported": bool(s["method"].get("imported", False)), "timed": bool(s["method"].get("timed", True))}
         figures = {k: s.get(k) for k in keys}
+        if s.get("maps"):  # a map-scored cell: SA, DA, AA, HA and its map points of each kind
+            figures.update({k: s["maps"].get(k) for k in map_units.FIGURES})
         if figures["cpu_ms_mean"] is None:
             figures["cpu_ms_mean"] = sequences_cpu_mean(cell_dir)
         # The numbers the method ran at, wherever they came from (mos4d's N and dt from its weights):

@@ -108,7 +108,9 @@ def expand_cells(suite: Suite, out: str | Path, data: str | Path | None = None, 
                 evaluation=suite.evaluation, seed=run.seed, export_predictions=run.export_predictions,
                 suite_name=suite.name, suite_version=suite.version, role=m.role,
                 models={name: status.record() for name, status in used.items()}, submission_zip=run.submission_zip,
-                fingerprint=cell_fingerprint(m.name, ds.format, params)))
+                maps=suite.maps,
+                fingerprint=cell_fingerprint(m.name, ds.format, params,
+                                             suite.maps.to_dict() if suite.maps else None)))
     return cells
 
 

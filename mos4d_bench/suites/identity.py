@@ -26,6 +26,10 @@ from mos4d_bench.results import read_json, to_jsonable
 from mos4d_bench.suites.spec import Cell
 
 HARNESS = "mos4d_bench.runner"  # the env, scorer and loop every cell runs through
+# A suite with [maps] also scores each sequence as maps: the code of that evaluation (the modules of
+# mos4d_bench.maps it imports; the rest it imports is the cell's code part already) is its `maps` part.
+MAP_EVALUATION = "mos4d_bench.maps.units"
+MAP_PACKAGE = "mos4d_bench.maps"
 IGNORED = ("dir", "role")  # where a cell's folder lives and its part in the claims do not change its numbers
 # Parameters that name a memo of the method's own outputs (mos4d's per-step logits, keyed inside by
 # the weights, window and sequence), not an input: its content grows as cells run and is absent in a
@@ -61,9 +65,17 @@ def folder_sha256(folder: str | Path) -> str:
     return digest.hexdigest()
 
 
-def cell_fingerprint(method: str, format: str, params: dict[str, Any]) -> dict[str, Any]:
+def map_fingerprint(maps: dict[str, Any]) -> str:
+    """The ``maps`` part of a map-scored cell's fingerprint: its evaluation's code and settings (``[maps]``)."""
+    code = code_fingerprint([MAP_EVALUATION], within=MAP_PACKAGE)["sha256"]
+    return hashlib.sha256(json.dumps({"code": code, **maps}, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def cell_fingerprint(method: str, format: str, params: dict[str, Any],
+                     maps: dict[str, Any] | None = None) -> dict[str, Any]:
     """``{"sha256", "code", "weights"}`` of a method with ``params`` on a dataset format (``weights``: the
-    sha256 prefixes of the files its parameters name)."""
+    sha256 prefixes of the files its parameters name); with ``maps`` (a ``[maps]`` section) also ``maps``,
+    :func:`map_fingerprint`, an input like the weights: when it moves the cell must run again."""
     roots = _module(available_methods().get(method)) + _module(available_datasets().get(format)) + [HARNESS]
     code = code_fingerprint(roots)["sha256"]
     # By content only: the same weights shipped with the package or left in a run folder are the same weights.
@@ -73,8 +85,11 @@ def cell_fingerprint(method: str, format: str, params: dict[str, Any]) -> dict[s
     folders = sorted({folder_sha256(f)[:16] for f in _paths(inputs, Path.is_dir)})
     if folders:  # only cells reading a folder (imported predictions) carry the key: other digests stay as they were
         identity["folders"] = folders
+    if maps is not None:  # only map-scored cells carry it, likewise
+        identity["maps"] = map_fingerprint(maps)
     digest = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()
-    return {"sha256": digest[:16], "code": code[:16], "weights": weights, **({"folders": folders} if folders else {})}
+    extra = {k: identity[k] for k in ("folders", "maps") if k in identity}
+    return {"sha256": digest[:16], "code": code[:16], "weights": weights, **extra}
 
 
 def method_params(cell: Cell) -> dict[str, Any]:

@@ -22,6 +22,7 @@ from typing import Any
 from mos4d_bench.results import read_json, to_jsonable, write_json
 from mos4d_bench.suites.cells import PARTIAL, sequence_dir, sequence_finished, shown_params
 from mos4d_bench.suites.files import expand_cells, slug
+from mos4d_bench.suites.maps import UNITS
 from mos4d_bench.suites.restore import comparable
 from mos4d_bench.suites.spec import Suite
 
@@ -65,10 +66,11 @@ def write_partial(suite: Suite, board_status: dict[str, str], runs: str | Path, 
             if summary.get("restored"):  # taken from this very ledger: its file is there already
                 continue
             summary = {k: v for k, v in summary.items() if k != "cell"}
+            units = {"map_units": (seq / UNITS).read_text()} if cell.maps else {}  # a map-scored cell's units
             _write_gz(_entry_path(folder, cell.id, name),
                       {"cell": cell.id, "sequence": name, "fingerprint": cell.fingerprint,
                        "params": shown_params(cell.params), "summary": summary,
-                       "per_scan": (seq / "per_scan.csv").read_text()})
+                       "per_scan": (seq / "per_scan.csv").read_text(), **units})
     if not folder.is_dir():
         return 0
     known = {slug(c.id) for c in cells}
@@ -97,9 +99,13 @@ def restore_partial(suite: Suite, runs: str | Path, out: str | Path, data: str |
             if record.get("fingerprint", {}).get("sha256") != cell.fingerprint["sha256"] \
                     or comparable(record.get("params")) != comparable(cell.params):
                 continue  # made by other code, weights or settings: the sequence runs again
+            if cell.maps is not None and "map_units" not in record:
+                continue
             seq = sequence_dir(cell, name)
             seq.mkdir(parents=True, exist_ok=True)
             (seq / "per_scan.csv").write_text(record["per_scan"])
+            if cell.maps is not None:
+                (seq / UNITS).write_text(record["map_units"])
             write_json(seq / "summary.json", {**record["summary"], "cell": cell.to_dict(),
                                               "restored": {"from": str(path)}})  # last: it marks the sequence done
             restored += 1

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -23,13 +23,15 @@ import pandas as pd
 
 from mos4d_bench.results import write_json
 from mos4d_bench.suites.files import expand_cells
+from mos4d_bench.suites.maps import RESTORED_UNITS, SCORES, UNITS_SUFFIX, read_units, same_units
 from mos4d_bench.suites.spec import Cell, Suite
 
 RESTORED_COUNTS = "counts.csv.gz"  # a restored cell's per-scan counts (intervals.COUNT_COLUMNS)
 # Columns of a table that are not a cell's own figures: its identity, or derived when the table is written.
 DERIVED = ("rank", "cell", "method", "params", "role", "fingerprint", "status", "error", "ran_fingerprint",
            "ran_code", "ran_inputs",
-           "iou_final_lo", "iou_final_hi", "iou_online_lo", "iou_online_hi")
+           "iou_final_lo", "iou_final_hi", "iou_online_lo", "iou_online_hi",
+           *(f"{score}_{end}" for score in SCORES for end in ("lo", "hi")))
 
 
 # Columns read as text whatever they hold (a commit or fingerprint of digits only is not a number).
@@ -55,9 +57,12 @@ def _plain(value: Any) -> Any:
 
 
 def restorable(cell: Cell, row: dict[str, Any] | None, counts: pd.DataFrame | None,
-               sequences: list[str]) -> bool:
-    """True when the committed ``row`` and ``counts`` are what running ``cell`` now would give."""
+               sequences: list[str], units: pd.DataFrame | None = None) -> bool:
+    """True when the committed ``row`` and ``counts`` (and a map-scored cell's ``units``) are what running
+    ``cell`` now would give."""
     if row is None or counts is None or row.get("status") != "ok":
+        return False
+    if cell.maps is not None and not same_units(cell, units):
         return False
     if str(row.get("ran_fingerprint")) != cell.fingerprint["sha256"]:
         return False
@@ -72,11 +77,13 @@ def restorable(cell: Cell, row: dict[str, Any] | None, counts: pd.DataFrame | No
 
 @dataclass
 class Committed:
-    """A suite's committed table (one row per cell, read as text where it must be) and per-scan counts."""
+    """A suite's committed table (one row per cell, read as text where it must be), per-scan counts, and the
+    per-unit map counts of a map-scored suite (``NAME.maps.csv.gz``, beside the table)."""
 
     rows: dict[str, dict[str, Any]]
     counts: dict[str, pd.DataFrame]
     table: Path
+    units: dict[str, pd.DataFrame] = field(default_factory=dict)
 
     @classmethod
     def read(cls, table: str | Path, scans: str | Path) -> Committed:
@@ -89,7 +96,7 @@ class Committed:
             frame = pd.read_csv(scans, dtype={"sequence": str, "cell": str})
             counts = {str(c): f.drop(columns="cell").reset_index(drop=True)
                       for c, f in frame.groupby("cell", sort=False)}
-        return cls(rows, counts, table)
+        return cls(rows, counts, table, read_units(table.with_name(table.stem + UNITS_SUFFIX)))
 
     def figures(self, cell_id: str) -> dict[str, Any]:
         """A row's own figures (what a restored cell shows), without its identity and derived columns."""
@@ -104,6 +111,9 @@ def write_restored(cell: Cell, committed: Committed, figures: dict[str, Any] | N
     folder = cell.folder
     folder.mkdir(parents=True, exist_ok=True)
     committed.counts[cell.id].to_csv(folder / RESTORED_COUNTS, index=False, compression={"method": "gzip", "mtime": 0})
+    if cell.maps is not None and cell.id in committed.units:
+        committed.units[cell.id].to_csv(folder / RESTORED_UNITS, index=False,
+                                        compression={"method": "gzip", "mtime": 0})
     figures = committed.figures(cell.id) if figures is None else figures
     write_json(folder / "summary.json", {
         "level": "cell", "status": "ok", "cell": cell.to_dict(), "suite": cell.suite, "seed": cell.seed,
@@ -123,7 +133,7 @@ def restore_cells(suite: Suite, runs: str | Path, table: str | Path, scans: str 
     restored = []
     for cell in expand_cells(suite, runs, data, resolve=False):
         if cell.folder.exists() or not restorable(cell, committed.rows.get(cell.id), committed.counts.get(cell.id),
-                                                  sequences):
+                                                  sequences, committed.units.get(cell.id)):
             continue
         write_restored(cell, committed)
         restored.append(cell.id)

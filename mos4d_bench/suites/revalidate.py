@@ -32,6 +32,7 @@ from mos4d_bench.suites.cells import PARTIAL
 from mos4d_bench.suites.files import slug
 from mos4d_bench.suites.identity import method_params, same_config
 from mos4d_bench.suites.intervals import COUNT_COLUMNS, EXACT_COLUMNS, counts_of
+from mos4d_bench.suites.maps import same_units
 from mos4d_bench.suites.models import missing_models
 from mos4d_bench.suites.restore import comparable
 from mos4d_bench.suites.spec import Cell
@@ -70,8 +71,10 @@ def same_scans(cell: Cell, counts: pd.DataFrame | None, n_scans: Any) -> bool:
         return False
 
 
-def verdict(cell: Cell, row: dict[str, Any] | None, counts: pd.DataFrame | None) -> Verdict:
-    """What the committed ``row`` (and its per-scan ``counts``) of ``cell`` needs under the current code."""
+def verdict(cell: Cell, row: dict[str, Any] | None, counts: pd.DataFrame | None,
+            units: pd.DataFrame | None = None) -> Verdict:
+    """What the committed ``row`` (and its per-scan ``counts``, a map-scored cell's ``units``) of ``cell``
+    needs under the current code."""
     if row is None:
         return Verdict("run", "not in the table")
     status = row.get("status")
@@ -84,12 +87,17 @@ def verdict(cell: Cell, row: dict[str, Any] | None, counts: pd.DataFrame | None)
     if status not in ("ok", "stale"):
         return Verdict("failed", f"{status} ({row.get('error')})")
     now = cell.fingerprint
+    if cell.maps is not None and status == "ok" and not same_units(cell, units):
+        return Verdict("re-run", "the table has no map units for it (NAME.maps.csv.gz)")
     if status == "ok" and str(row.get("ran_fingerprint")) == now["sha256"]:
         return Verdict("current")
     inputs = _json(row.get("ran_inputs"))
     if not isinstance(row.get("ran_code"), str) or inputs is None:
         return Verdict("re-run", "the row does not record which part of its fingerprint it ran with")
-    if inputs != {"weights": now.get("weights") or [], "folders": now.get("folders") or []}:
+    if inputs.get("maps") != now.get("maps"):  # the map evaluation: a probe of per-scan counts cannot check it
+        return Verdict("re-run", "its map evaluation (code or [maps] settings) changed")
+    if inputs != {"weights": now.get("weights") or [], "folders": now.get("folders") or [],
+                  **({"maps": now["maps"]} if now.get("maps") else {})}:
         return Verdict("re-run", "its weights or input folders changed")
     if comparable(_json(row.get("params")) or {}) != comparable(cell.params):
         return Verdict("re-run", "its parameters changed")

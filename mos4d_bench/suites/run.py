@@ -17,6 +17,7 @@ from mos4d_bench.suites.by_range import range_table, write_range_table
 from mos4d_bench.suites.census import suite_census
 from mos4d_bench.suites.files import choose_cells, chosen_models, expand_cells, load_suite
 from mos4d_bench.suites.intervals import add_intervals, suite_scans
+from mos4d_bench.suites.maps import add_map_intervals, suite_maps
 from mos4d_bench.suites.models import train_missing as train_models
 from mos4d_bench.suites.spec import Cell, Suite
 from mos4d_bench.viz.plots import grid_bar_chart
@@ -111,12 +112,14 @@ def run_suite(suite: str | Path | Suite, out: str | Path, data: str | Path | Non
 
 def suite_board(suite: Suite, cells: list[Cell], census: pd.DataFrame | None = None) -> pd.DataFrame:
     """The suite's table as its cell folders hold it now: ok, stale, failed or not run; intervals on the ok
-    ones, and their ``fp_static_share`` when the suite's label census covers their scans."""
-    board = leaderboard([cells_mod.cell_row(c) for c in cells])
+    ones, and their ``fp_static_share`` when the suite's label census covers their scans (and a map-scored
+    suite's SA, DA, AA, HA)."""
+    board = leaderboard([cells_mod.cell_row(c) for c in cells], by=suite.report.rank_by)
     ok = set(board.loc[board["status"] == "ok", "cell"]) if "status" in board else set()
     scans = suite_scans(suite, cells, ok)
     scans.set_census(census)
-    return add_intervals(board, scans)
+    board = add_intervals(board, scans)
+    return add_map_intervals(board, suite_maps(suite, cells, ok)) if suite.maps else board
 
 
 def gather_suite(suite: Suite, out: str | Path, data: str | Path | None = None,

@@ -19,6 +19,8 @@ from mos4d_bench.suites.spec import (
     Compare,
     DatasetSpec,
     Evaluation,
+    MapSpec,
+    MapView,
     MethodSpec,
     ModelSpec,
     Paired,
@@ -35,7 +37,7 @@ except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
 TOP_KEYS = {"name", "version", "description", "include", "dataset", "evaluation", "run", "methods", "path",
-            "train", "report"}
+            "train", "report", "maps"}
 DATASET_KEYS = {"format", "root", "synthetic", "sequences", "frames", "options", "poses", "split"}
 EVALUATION_KEYS = {"min_range", "max_range"}
 RUN_KEYS = {"seed", "export_predictions", "submission_zip"}
@@ -44,7 +46,9 @@ TRAIN_KEYS = {"method", "data", "format", "train", "val", "out", "seed", "epochs
               "poses"}
 TRAIN_REQUIRED = ("method", "data", "train", "val", "out")
 REPORT_KEYS = {"title", "paper", "columns", "sweep", "compare", "leaderboard", "order", "claims", "split", "bootstrap",
-               "published", "paired", "chosen_on", "by_range"}
+               "published", "paired", "chosen_on", "by_range", "rank_by", "map_view"}
+MAPS_KEYS = {"block", "match"}
+MAP_VIEW_KEYS = {"cell", "sequence", "unit"}
 SWEEP_KEYS = {"x", "y", "series", "xlabel", "ylabel"}
 COMPARE_KEYS = {"suite", "label", "columns"}
 PAIRED_KEYS = {"axis", "reference"}
@@ -150,8 +154,9 @@ def parse_report(table: dict[str, Any], title: str, where: str = "<suite>") -> R
         published = None
     elif not isinstance(published, str):
         raise SuiteError(f"{where}: [report] published must name a published table or be false, got {published!r}")
-    sweep, compare, paired = (_part(table, k, keys, where) for k, keys in
-                              (("sweep", SWEEP_KEYS), ("compare", COMPARE_KEYS), ("paired", PAIRED_KEYS)))
+    sweep, compare, paired, view = (_part(table, k, keys, where) for k, keys in
+                                    (("sweep", SWEEP_KEYS), ("compare", COMPARE_KEYS), ("paired", PAIRED_KEYS),
+                                     ("map_view", MAP_VIEW_KEYS)))
     boot = _known(table.get("bootstrap") or {}, BOOTSTRAP_KEYS, where, "[report] bootstrap")
     try:
         return ReportSpec(
@@ -163,9 +168,25 @@ def parse_report(table: dict[str, Any], title: str, where: str = "<suite>") -> R
             compare=Compare(suite=compare["suite"], label=compare.get("label", "base"),
                             columns=list(compare.get("columns", ["iou_final"]))) if compare else None,
             paired=Paired(axis=str(paired["axis"]), reference=str(paired["reference"])) if paired else None,
-            bootstrap=Bootstrap(**boot), published=published, by_range=bool(table.get("by_range", False)))
+            bootstrap=Bootstrap(**boot), published=published, by_range=bool(table.get("by_range", False)),
+            rank_by=str(table.get("rank_by", "iou_final")),
+            map_view=MapView(cell=str(view["cell"]), sequence=str(view["sequence"]), unit=int(view.get("unit", 0)))
+            if view else None)
     except KeyError as exc:
         raise SuiteError(f"{where}: [report] needs {exc} in its table") from None
+
+
+def _maps(table: Any, where: str) -> MapSpec | None:
+    """``[maps]``, checked: scans per map (an integer >= 1) and the match distance (m, > 0)."""
+    if table is None:
+        return None
+    _known(table, MAPS_KEYS, where, "[maps]")
+    spec = MapSpec(**table)
+    if not isinstance(spec.block, int) or isinstance(spec.block, bool) or spec.block < 1:
+        raise SuiteError(f"{where}: [maps] block must be a whole number of scans >= 1, got {spec.block!r}")
+    if not isinstance(spec.match, (int, float)) or not spec.match > 0:
+        raise SuiteError(f"{where}: [maps] match must be a distance > 0 (m), got {spec.match!r}")
+    return MapSpec(block=spec.block, match=float(spec.match))
 
 
 def parse_suite(table: dict[str, Any], where: str = "<suite>", path: str | None = None) -> Suite:
@@ -201,6 +222,7 @@ def parse_suite(table: dict[str, Any], where: str = "<suite>", path: str | None 
                  run=RunSpec(seed=run["seed"], export_predictions=bool(run["export_predictions"]),
                              submission_zip=bool(run.get("submission_zip"))),
                  methods=methods, train=train, report=report, description=table.get("description"),
+                 maps=_maps(table.get("maps"), where),
                  table=copy.deepcopy(table))  # apart from the specs' own values: neither changes the other
 
 

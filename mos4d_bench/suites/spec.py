@@ -74,6 +74,17 @@ class RunSpec:
 
 
 @dataclass(frozen=True)
+class MapSpec:
+    """``[maps]``: each sequence also scored as maps of ``block`` scans (:mod:`mos4d_bench.maps.units`)."""
+
+    block: int = 40
+    match: float = 0.05
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"block": self.block, "match": self.match}
+
+
+@dataclass(frozen=True)
 class MethodSpec:
     """One ``[[methods]]`` entry: a method, its fixed parameters and the grid of its cells."""
 
@@ -138,6 +149,15 @@ class Paired:
 
 
 @dataclass(frozen=True)
+class MapView:
+    """``[report] map_view``: the bird's-eye picture of one cell's map (a unit of one sequence)."""
+
+    cell: str
+    sequence: str
+    unit: int = 0
+
+
+@dataclass(frozen=True)
 class ReportSpec:
     """``[report]``: how ``mos4d-bench leaderboard`` shows the suite, and the claims it serves."""
 
@@ -155,6 +175,8 @@ class ReportSpec:
     bootstrap: Bootstrap = field(default_factory=Bootstrap)
     published: str | None = None  # a table of mos4d_bench/data/published_v1.toml
     by_range: bool = False  # also a table by range bin (IoU_MOS, precision, recall, fp_static_share)
+    rank_by: str = "iou_final"  # the column the cells are ranked by (descending)
+    map_view: MapView | None = None
 
 
 @dataclass(frozen=True)
@@ -173,6 +195,7 @@ class Suite:
     report: ReportSpec
     description: str | None = None
     table: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)  # the checked table
+    maps: MapSpec | None = None
 
     @property
     def stem(self) -> str:
@@ -254,6 +277,7 @@ class Cell:
     role: str | None = None
     models: dict[str, dict[str, Any]] = field(default_factory=dict)
     submission_zip: bool = False
+    maps: MapSpec | None = None
 
     @property
     def folder(self) -> Path:
@@ -282,5 +306,7 @@ class Cell:
             config["models"] = copy.deepcopy(self.models)
         if self.submission_zip:
             config["submission_zip"] = True
+        if self.maps is not None:
+            config["maps"] = self.maps.to_dict()
         config["fingerprint"] = copy.deepcopy(self.fingerprint)
         return config
