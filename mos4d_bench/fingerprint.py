@@ -112,18 +112,19 @@ def _imports(module: str, path: str, own: tuple[str, ...] = PROJECT) -> set[str]
     return found
 
 
-def source_closure(roots: list[str]) -> list[str]:
+def source_closure(roots: list[str], within: str | None = None) -> list[str]:
     """Every project module the roots import, transitively, with the packages they live in.
 
     A root outside the project (an outside package's method) is followed within its own
-    top-level package and into the project, never into other installed packages.
+    top-level package and into the project, never into other installed packages. ``within``:
+    only the modules of that package, followed through its own imports.
     """
     own = tuple(sorted(set(PROJECT) | {r.split(".")[0] for r in roots}))
     seen: set[str] = set()
     todo = list(roots)
     while todo:
         name = todo.pop()
-        if name in seen or _origin(name) is None:
+        if name in seen or _origin(name) is None or (within and not _inside(name, within)):
             continue
         seen.add(name)
         parent = name.rpartition(".")[0]
@@ -133,15 +134,18 @@ def source_closure(roots: list[str]) -> list[str]:
     return sorted(seen)
 
 
+def _inside(module: str, package: str) -> bool:
+    return module == package or module.startswith(package + ".")
+
+
 def code_fingerprint(roots: list[str], within: str | None = None) -> dict[str, Any]:
     """``{"sha256", "modules"}``: the hash over the sources of :func:`source_closure`.
 
-    Docstrings and comments are excluded. ``within``: only the modules of that package (e.g. the
-    ``mos4d_bench.maps`` part of a map evaluation, whose other imports a cell's code part covers).
+    Docstrings and comments are excluded. ``within``: only the modules of that package that the roots
+    reach through it (e.g. the ``mos4d_bench.maps`` part of a map evaluation, whose other imports a cell's
+    code part covers).
     """
-    modules = source_closure(roots)
-    if within is not None:
-        modules = [m for m in modules if m == within or m.startswith(within + ".")]
+    modules = source_closure(roots, within)
     digest = hashlib.sha256()
     for name in modules:
         path = _origin(name)
