@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mos4d_bench.maps.io import pose_to_viewpoint, read_pcd, viewpoint_to_pose, write_pcd, write_ply
-from mos4d_bench.maps.metrics import map_scores, removed, voxel_downsample
+from mos4d_bench.maps.metrics import map_scores, removed, removed_where_dropped, voxel_downsample
 
 
 def test_a_ground_truth_point_without_a_cleaned_point_near_is_removed():
@@ -15,6 +15,24 @@ def test_a_ground_truth_point_without_a_cleaned_point_near_is_removed():
     assert removed(gt, cleaned, 0.05).tolist() == [False, True, True]
     assert removed(gt, cleaned, 0.25).tolist() == [False, True, False]
     assert removed(gt, np.zeros((0, 3)), 0.05).all()  # an empty map removed everything
+
+
+def test_looking_up_only_the_dropped_points_gives_dynamicmaps_flags():
+    """A kept point is in the cleaned map itself; the dropped ones look up only the cleaned points near them."""
+    rng = np.random.default_rng(0)
+    for trial in range(30):
+        n = int(rng.integers(1, 2000))
+        scale = rng.choice([0.3, 3.0, 40.0])
+        gt = (rng.random((n, 3)) * scale + rng.choice([0.0, -1e4])).astype(np.float32)
+        dropped = rng.random(n) < rng.random()
+        extra = (rng.random((int(rng.integers(0, 300)), 3)) * scale).astype(np.float32)  # ignored points kept
+        cleaned = np.concatenate([gt[~dropped], extra])
+        for match in (0.05, 0.2, 1.0):
+            expected = removed(gt, cleaned, match)
+            assert removed_where_dropped(gt, dropped, cleaned, match).tolist() == expected.tolist(), (trial, match)
+    gt = np.array([[0, 0, 0], [5, 0, 0]], np.float32)
+    assert removed_where_dropped(gt, [True, True], np.zeros((0, 3)), 0.05).tolist() == [True, True]  # all dropped
+    assert removed_where_dropped(gt, [False, False], gt, 0.05).tolist() == [False, False]  # all kept
 
 
 def test_scores_follow_dynamicmap_definitions():
