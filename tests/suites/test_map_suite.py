@@ -4,6 +4,7 @@ with intervals from the committed per-unit counts, resumable and fingerprinted l
 import gzip
 import json
 import math
+import shutil
 
 import numpy as np
 import pandas as pd
@@ -134,6 +135,29 @@ def test_a_change_to_the_map_code_or_settings_asks_for_a_re_run(toy, monkeypatch
     assert [c.fingerprint for c in expand_cells(plain, tmp / "x", resolve=False)] == before  # other suites: not
     assert check(tmp / "lb", [str(suite(match=0.1))]) != []  # a [maps] setting is part of it too
     suite()
+
+
+def test_a_method_change_revalidates_a_map_cell_without_losing_its_maps(toy, monkeypatch):
+    tmp, suite, _ = toy
+    shutil.copytree(tmp / "lb", tmp / "lb-reval")
+    real = fingerprint_mod._file_digest
+
+    def edited(path, mtime_ns):  # as if baselines/trivial.py (static, random) had been edited
+        return real(path, mtime_ns) + ("-edited" if path.endswith("baselines/trivial.py") else "")
+
+    monkeypatch.setattr(fingerprint_mod, "_file_digest", edited)
+    said = check(tmp / "lb-reval", [str(suite())])
+    assert sorted(s.split(":")[0] for s in said) == ["toy-maps/random", "toy-maps/static"]
+    assert all(": revalidate (its code changed" in s for s in said)
+    res = CliRunner().invoke(app, ["leaderboard", "--revalidate", "--suites", str(suite()), "--out",
+                                   str(tmp / "lb-reval"), "--runs", str(tmp / "runs-reval" / "x")])
+    assert res.exit_code == 0, res.output
+    assert check(tmp / "lb-reval", [str(suite())]) == []
+    columns = ["SA", "DA", "AA", "HA", "SA_lo", "HA_hi", "n_static_removed", "n_dynamic_kept"]
+    before, after = (pd.read_csv(tmp / d / "toy-maps.csv").set_index("cell")[columns] for d in ("lb", "lb-reval"))
+    pd.testing.assert_frame_equal(after, before)
+    units = [(tmp / d / "toy-maps.maps.csv.gz").read_bytes() for d in ("lb", "lb-reval")]
+    assert units[0] == units[1]
 
 
 def test_a_partial_map_cell_resumes_from_the_ledger(toy):
