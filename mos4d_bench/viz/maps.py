@@ -13,7 +13,8 @@ SCORES = ("SA", "DA", "AA", "HA")
 # The bird's-eye picture's colours, by a ground-truth point's kind (mos4d_bench.maps.units.KINDS), painted in
 # this order: a pixel shows the last kind that falls in it, so the few wrong points are never hidden.
 COLOURS = {0: (0.78, 0.78, 0.78), 1: (0.12, 0.35, 0.95), 2: (0.1, 0.65, 0.2), 3: (0.9, 0.1, 0.1)}
-GROWN = (1, 2, 3)  # kinds drawn one pixel wider on each side, to be seen at all beside a whole map
+GROWN = (1, 2, 3)  # kinds drawn one pixel wider on each side (under every kind's own pixels), to be seen at all
+SCORE_COLOURS = {"SA": "tab:blue", "DA": "tab:orange", "AA": "tab:green", "HA": "tab:red"}
 
 
 def map_score_chart(board: pd.DataFrame, path: str | Path, title: str) -> Path | None:
@@ -22,6 +23,7 @@ def map_score_chart(board: pd.DataFrame, path: str | Path, title: str) -> Path |
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
 
     ok = board[board["status"] == "ok"] if "status" in board else board
     ok = ok[pd.to_numeric(ok.get("SA"), errors="coerce").notna()] if "SA" in ok else ok.iloc[:0]
@@ -35,7 +37,7 @@ def map_score_chart(board: pd.DataFrame, path: str | Path, title: str) -> Path |
         lo = pd.to_numeric(ok.get(f"{name}_lo", value), errors="coerce").to_numpy(float)
         hi = pd.to_numeric(ok.get(f"{name}_hi", value), errors="coerce").to_numpy(float)
         error = np.nan_to_num(np.vstack([value - lo, hi - value]).clip(min=0))
-        bars = ax.bar(x + (i - 1.5) * width, np.nan_to_num(value), width=width, label=name, yerr=error,
+        bars = ax.bar(x + (i - 1.5) * width, np.nan_to_num(value), width=width, color=SCORE_COLOURS[name], yerr=error,
                       capsize=2, error_kw={"linewidth": 0.8})
         for bar, oracle in zip(bars, ok["oracle"] if "oracle" in ok else [False] * len(ok)):
             if oracle:
@@ -47,7 +49,9 @@ def map_score_chart(board: pd.DataFrame, path: str | Path, title: str) -> Path |
     ax.set_ylabel("percent")
     ax.set_ylim(0, 105)
     ax.set_title(title, fontsize=10)
-    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    handles = [Patch(color=SCORE_COLOURS[n], label=n) for n in SCORES]
+    handles.append(Patch(facecolor="white", edgecolor="black", hatch="//", label="oracle"))
+    ax.legend(handles=handles, fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     return _save(fig, path)
 
 
@@ -74,13 +78,17 @@ def birds_eye(x: np.ndarray, y: np.ndarray, kind: np.ndarray, resolution: float,
         return None
     x0, y0 = int(x.min()) - 2, int(y.min()) - 2
     image = np.ones((int(y.max()) - y0 + 3, int(x.max()) - x0 + 3, 3))
+    masks = {}
+    for k in COLOURS:
+        masks[k] = np.zeros(image.shape[:2], bool)
+        masks[k][y[kind == k] - y0, x[kind == k] - x0] = True
+    for k in GROWN:  # the widened rims first, then every kind's own pixels over them
+        image[_grow(masks[k])] = COLOURS[k]
     for k, colour in COLOURS.items():
-        mask = np.zeros(image.shape[:2], bool)
-        mask[y[kind == k] - y0, x[kind == k] - x0] = True
-        image[_grow(mask) if k in GROWN else mask] = colour
+        image[masks[k]] = colour
     extent = (x0 * resolution, (x0 + image.shape[1]) * resolution, y0 * resolution, (y0 + image.shape[0]) * resolution)
     aspect = image.shape[0] / image.shape[1]
-    fig, ax = plt.subplots(figsize=(10, min(12.0, max(4.0, 10 * aspect + 1))))
+    fig, ax = plt.subplots(figsize=(12.5, min(12.0, max(3.5, 8.5 * aspect + 1.4))))
     ax.imshow(image, origin="lower", extent=extent, interpolation="nearest")
     if len(path_xy):
         ax.plot(path_xy[:, 0], path_xy[:, 1], color="black", linewidth=1.2, label="sensor path")
