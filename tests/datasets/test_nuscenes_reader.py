@@ -20,7 +20,7 @@ def test_sweeps_poses_times_and_box_labels(tmp_path):
         world = (scan.pose @ np.c_[scan.points, np.ones(len(scan))].T).T[:, :3]
         np.testing.assert_allclose(world, truth["world"][i], atol=1e-4)
         # The files' intensities (0..100 here, of nuScenes' 0..255) become remission 0..1 like every reader's.
-        assert 0.0 <= scan.remission.min() and 0.2 < scan.remission.max() <= 100 / 255 + 1e-6
+        assert scan.remission.min() >= 0.0 and 0.2 < scan.remission.max() <= 100 / 255 + 1e-6
         if truth["keyframe"][i]:
             expected = np.where(truth["mover"][i], MOVING, STATIC)
             np.testing.assert_array_equal(scan.labels, expected)  # the parked car's points are static
