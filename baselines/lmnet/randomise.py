@@ -30,7 +30,7 @@ import torch
 from mos4d_bench.baselines.range_image.data import CachedSequence, load_batch, normalisation
 from mos4d_bench.baselines.range_image.projection import RangeProjection
 from mos4d_bench.baselines.range_image.residuals import Normalisation, ResidualHistory, base_channels
-from mos4d_bench.training.randomise import Randomisation, open_sensors, reachable_gaps
+from mos4d_bench.training.randomise import Randomisation, open_domains, reachable_gaps
 
 GEOMETRY = ("H", "W", "fov_up", "fov_down")
 STATS_SCANS = 64  # evenly spaced training scans for the normalisation and pos_weight=auto
@@ -58,14 +58,7 @@ class DomainInputs:
         if dr.sensors and any(v is not None for v in overrides.values()):
             raise ValueError("lmnet: sensors and H/W/fov_up/fov_down exclude each other: each sensor is projected "
                              "with its own geometry, as the method does at inference")
-        self.roots: dict[str, list] = {}
-        if dr.sensors:
-            self.train, self.roots = open_sensors(config, dr.sensors, config.train)
-        else:
-            self.train = [config.open(s) for s in config.train]
-        self.val = [config.open(s) for s in config.val]
-        if dr.val_sensors:
-            self.val += open_sensors(config, dr.val_sensors, config.val)[0]
+        self.train, self.val, self.roots = open_domains(config, dr)
 
         def projection(seq: Any) -> RangeProjection:
             return RangeProjection.for_sensor(sensor_of(seq), seq.provenance.get("meta"),

@@ -25,7 +25,7 @@ import numpy as np
 
 from mos4d_bench.methods.mos4d.loader import ScanCache, window_sample
 from mos4d_bench.methods.mos4d.window import ScanBuffer, WindowScan
-from mos4d_bench.training.randomise import Draw, Randomisation, open_sensors, reachable_gaps
+from mos4d_bench.training.randomise import Draw, Randomisation, open_domains, reachable_gaps
 
 
 def randomisation(params: dict[str, Any], poses: bool) -> Randomisation:
@@ -59,14 +59,7 @@ class DomainWindows:
     def __init__(self, config: Any, p: dict[str, Any], dr: Randomisation) -> None:
         self.dr, self.p = dr, p
         self.n, self.dt = int(p["n_scans"]), float(p["dt"])
-        self.roots: dict[str, list] = {}
-        if dr.sensors:
-            self.train, self.roots = open_sensors(config, dr.sensors, config.train)
-        else:
-            self.train = [config.open(s) for s in config.train]
-        self.val = [config.open(s) for s in config.val]
-        if dr.val_sensors:
-            self.val += open_sensors(config, dr.val_sensors, config.val)[0]
+        self.train, self.val, self.roots = open_domains(config, dr)
         self.train_ends = [(k, i) for k, seq in enumerate(self.train)
                            for i in range((self.n - 1) * self.min_gap(seq), len(seq))]
         val_ends = [(k, i) for k, seq in enumerate(self.val) for i in range((self.n - 1) * self.skip(seq), len(seq))]

@@ -232,3 +232,17 @@ def open_sensors(config: Any, sensors: tuple[str, ...], sequences: list[str]) ->
         opened += seqs
         roots[sensor] = [root, *sorted({str(s.provenance.get("root", "")) for s in seqs})]
     return opened, roots
+
+
+def open_domains(config: Any, dr: Randomisation) -> tuple[list[Any], list[Any], dict[str, list]]:
+    """(train, validation, roots) sequences of a randomised run: the training sequences of every sensor in
+    ``dr.sensors`` (else the run's own data), the run's validation sequences plus those of ``dr.val_sensors``."""
+    roots: dict[str, list] = {}
+    if dr.sensors:
+        train, roots = open_sensors(config, dr.sensors, config.train)
+    else:
+        train = [config.open(s) for s in config.train]
+    val = [config.open(s) for s in config.val]
+    if dr.val_sensors:
+        val += open_sensors(config, dr.val_sensors, config.val)[0]
+    return train, val, roots
