@@ -18,6 +18,7 @@ import pandas as pd
 
 from mos4d_bench.scoring.confusion import Confusion, iou
 from mos4d_bench.scoring.latency import LatencyRecorder
+from mos4d_bench.scoring.records import PER_SCAN_TABLE
 
 
 def to_jsonable(value: Any) -> Any:
@@ -92,8 +93,6 @@ def load(path: str | Path) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-PER_SCAN_TABLE = ["sequence", "scan_index", "n_points", "labeled", "tp_online", "fp_online", "fn_online",
-                    "tp_final", "fp_final", "fn_final", "latency_ms"]
 
 
 def per_scan(run_dir: str | Path) -> pd.DataFrame:

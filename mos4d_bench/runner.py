@@ -31,13 +31,11 @@ from mos4d_bench.method import Method, make_method
 from mos4d_bench.provenance import provenance
 from mos4d_bench.results import write_json
 from mos4d_bench.scoring.latency import LatencyRecorder, PeakMemory, load_average
+from mos4d_bench.scoring.records import ScanRecord
 from mos4d_bench.scoring.validation import MethodOutputError
 from mos4d_bench.seeding import seed_everything
 from mos4d_bench.types import StepOutput
 from mos4d_bench.viz.rerun_log import NullLogger
-
-PER_SCAN_COLUMNS = ["scan_index", "n_points", "labeled", "tp_online", "fp_online", "fn_online", "iou_online",
-                    "tp_final", "fp_final", "fn_final", "iou_final", "latency_ms"]
 
 
 def describe_method(method: Method, spec: str | None = None) -> dict[str, Any]:
@@ -63,17 +61,12 @@ class _PerScanWriter:
             self.partial = path.with_name(path.name + ".partial")
             self._file = open(self.partial, "w", newline="")  # noqa: SIM115 (open for the whole run)
             self._writer = csv.writer(self._file)
-            self._writer.writerow(PER_SCAN_COLUMNS)
+            self._writer.writerow(ScanRecord.columns())
 
     def write(self, record: dict[str, Any], latency_ms: float | None) -> None:
         if self._file is None:
             return
-        self._writer.writerow([
-            record["scan_index"], record["n_points"], int(record["labeled"]),
-            record["tp_online"], record["fp_online"], record["fn_online"], f"{record['iou_online']:.6f}",
-            record["tp"], record["fp"], record["fn"], f"{record['iou']:.6f}",
-            "" if latency_ms is None else f"{latency_ms:.4f}",
-        ])
+        self._writer.writerow(ScanRecord.of(record, latency_ms).csv_row())
 
     def close(self) -> None:
         if self._file is not None:

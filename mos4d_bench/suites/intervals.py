@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from mos4d_bench.scoring.bootstrap import Bootstrap, interval, paired_difference, resample_weights, resampled_iou
+from mos4d_bench.scoring.records import TABLE_COUNTS, TABLE_EXACT
 from mos4d_bench.suites.census import CensusError
 from mos4d_bench.suites.files import slug
 from mos4d_bench.suites.restore import RESTORED_COUNTS
@@ -150,10 +151,9 @@ class SuiteScans:
         return Path(path)
 
 
-COUNT_COLUMNS = ("sequence", "scan_index", "tp_final", "union_final", "tp_online", "union_online")
-# Kept since revalidation by behaviour (mos4d_bench.suites.revalidate) compares them scan by scan; tables
-# committed before lack them, and are compared on the columns above.
-EXACT_COLUMNS = ("n_points", "fp_final", "fn_final", "fp_online", "fn_online")
+# The per-scan counts a table commits (mos4d_bench.scoring.records): the exact ones are kept since
+# revalidation by behaviour compares them scan by scan; tables committed before lack them.
+COUNT_COLUMNS, EXACT_COLUMNS = TABLE_COUNTS, TABLE_EXACT
 
 
 def read_scans(suite: Suite, path: str | Path) -> SuiteScans:
