@@ -15,8 +15,10 @@ map_voxel_size 0.5, map_points_per_voxel 20, map_min_range 3, map_max_range 100,
 belief_range 150 (stored for the method), map true (false: the scan-only variant), planes
 ``8-16-32-64-64-32-16-8``, init_dim 8, lr 1e-4, lr_decay 0.99, weight_decay 1e-4, pos_weight 1, batch 1,
 samples_per_epoch 100, stride 1, val_stride 4, threads 1, save_every 20, budget_s none, plateau none,
-min_epochs 10, eval_scans 100 (the method through the harness on that many scans of each validation
-sequence with ``best.pt`` at the end, online and final IoU on the card; 0 skips it).
+min_epochs 10, init none (weights to start from: a path, or a shipped model's name; its network widths
+and voxel size must be this run's; a resumed run keeps its own weights), eval_scans 100 (the method
+through the harness on that many scans of each validation sequence with ``best.pt`` at the end,
+online and final IoU on the card; 0 skips it).
 """
 
 from __future__ import annotations
@@ -31,10 +33,10 @@ import torch.nn.functional as F
 from mos4d_bench.method import parse_value
 from mos4d_bench.methods.mapmos import samples as S
 from mos4d_bench.methods.mapmos.network import build_network, forward_points, index_features
-from mos4d_bench.methods.mapmos.settings import weights_bundle
+from mos4d_bench.methods.mapmos.settings import read_weights, weights_bundle
 from mos4d_bench.scoring.confusion import Confusion
 from mos4d_bench.seeding import seed_everything
-from mos4d_bench.training import TrainConfig, hardware, write_model_card
+from mos4d_bench.training import TrainConfig, hardware, warmstart, write_model_card
 from mos4d_bench.training.sittings import Hooks, Plan, Run, Validation, run_epochs
 
 DEFAULTS: dict[str, Any] = {
@@ -42,7 +44,7 @@ DEFAULTS: dict[str, Any] = {
     "map_min_range": 3.0, "map_max_range": 100.0, "belief_voxel_size": 0.25, "belief_range": 150.0, "map": True,
     "planes": "8-16-32-64-64-32-16-8", "init_dim": 8, "lr": 1e-4, "lr_decay": 0.99, "weight_decay": 1e-4,
     "pos_weight": 1.0, "batch": 1, "samples_per_epoch": 100, "stride": 1, "val_stride": 4, "threads": 1,
-    "save_every": 20, "budget_s": None, "plateau": None, "min_epochs": 10, "eval_scans": 100,
+    "save_every": 20, "budget_s": None, "plateau": None, "min_epochs": 10, "init": None, "eval_scans": 100,
 }
 DEFAULT_EPOCHS = 20
 SETTINGS = ("voxel_size", "delay", "max_range", "map_voxel_size", "map_points_per_voxel", "map_min_range",
@@ -62,6 +64,19 @@ def options(params: dict[str, Any]) -> dict[str, Any]:
     if len(p["planes"]) != 8:
         raise ValueError(f"planes needs 8 widths separated by '-', got {params.get('planes')!r}")
     return p
+
+
+def warm_start(model, path: Path, p: dict[str, Any], load: bool) -> None:
+    """Start from ``path``'s network (read as data) when ``load``; its widths and voxel size must be the run's."""
+    start = read_weights(path)
+    if list(start.planes) != list(p["planes"]) or start.init_dim != int(p["init_dim"]):
+        raise ValueError(f"init: {path} has network widths {list(start.planes)} (init_dim {start.init_dim}), this run "
+                         f"{p['planes']} (init_dim {p['init_dim']})")
+    stored = start.settings.get("voxel_size")
+    if stored is not None and abs(float(stored) - float(p["voxel_size"])) > 1e-9:
+        raise ValueError(f"init: {path} was trained at voxel_size {stored}, this run uses {p['voxel_size']}")
+    if load:
+        model.load_state_dict(start.state_dict)
 
 
 def network_input(sample: dict[str, np.ndarray], use_map: bool) -> dict[str, np.ndarray]:
@@ -126,6 +141,8 @@ def train(config: TrainConfig) -> dict[str, Any]:
     p = options(config.params)
     epochs = config.epochs or DEFAULT_EPOCHS
     torch.set_num_threads(int(p["threads"]))
+    weights_dir = Path(__file__).resolve().parent / "weights"
+    init = warmstart.resolve_init(p["init"], weights_dir) if p["init"] else None  # before any work
     seed_everything(config.seed, deterministic=True)
     out = config.out
     out.mkdir(parents=True, exist_ok=True)
@@ -144,9 +161,11 @@ def train(config: TrainConfig) -> dict[str, Any]:
     net_config = {"planes": p["planes"], "init_dim": int(p["init_dim"]), "in_channels": 1, "out_channels": 1}
 
     model = build_network(p["planes"], int(p["init_dim"]))
+    if init is not None:
+        warm_start(model, init, p, load=not config.resume)
     optimizer = torch.optim.Adam(model.parameters(), lr=float(p["lr"]), weight_decay=float(p["weight_decay"]))
     run = Run.open(config, model, optimizer, best_key="best_iou", sequences=train_seqs + val_seqs,
-                   params={**p, "pool": len(pool)})
+                   params={**p, "pool": len(pool), "init": warmstart.init_record(init, weights_dir)})
 
     def prepare(indices: np.ndarray, rng: np.random.Generator) -> list[tuple[np.ndarray, ...]]:
         parts = []
@@ -192,7 +211,8 @@ def train(config: TrainConfig) -> dict[str, Any]:
         "val_iou_scan": progress.best, "best_epoch": progress.best_epoch, "epochs": epochs,
         "steps": progress.global_step, "training_time_s": round(outcome.elapsed_s, 1),
         "training_time_s_all_sittings": run.history.total_elapsed_s, "harness_eval": evaluation,
-        "settings": settings, "network": net_config | {"parameters": sum(t.numel() for t in model.parameters())},
+        "init": warmstart.init_record(init, weights_dir), "settings": settings,
+        "network": net_config | {"parameters": sum(t.numel() for t in model.parameters())},
         "optimisation": {"loss": "binary cross-entropy (scan and map points)", "pos_weight": p["pos_weight"],
                          "optimizer": "Adam", "lr": p["lr"], "lr_decay_per_epoch": p["lr_decay"],
                          "weight_decay": p["weight_decay"], "batch": p["batch"], "samples_per_epoch": n_items,

@@ -77,3 +77,21 @@ def test_unknown_parameters_are_refused(root, tmp_path):
     res = cli.invoke(app, ["train", "mapmos", "--data", str(root), "--train", "00", "--val", "08", "--out",
                            str(tmp_path / "x"), "--param", "n_scans=3"])
     assert res.exit_code == 2 and "unknown mapmos training parameter" in res.output
+
+
+def test_init_starts_from_its_weights_and_refuses_other_widths(root, tmp_path):
+    base = ["train", "mapmos", "--data", str(root), "--train", "00", "--val", "08", "--epochs", "1"]
+    first = tmp_path / "first"
+    assert cli.invoke(app, [*base, "--out", str(first), *TINY, "--param", "eval_scans=0"]).exit_code == 0
+    start = torch.load(first / "best.pt", weights_only=True)["state_dict"]
+    # lr 0: the fine-tuned network is its init's, tensor for tensor
+    res = cli.invoke(app, [*base, "--out", str(tmp_path / "tuned"), *TINY, "--param", "eval_scans=0",
+                           "--param", f"init={first / 'best.pt'}", "--param", "lr=0", "--param", "weight_decay=0"])
+    assert res.exit_code == 0, res.output
+    tuned = torch.load(tmp_path / "tuned" / "best.pt", weights_only=True)
+    assert all(torch.equal(start[k], v) for k, v in tuned["state_dict"].items() if v.is_floating_point()
+               and "running" not in k)
+    assert json.loads((tmp_path / "tuned" / "best.json").read_text())["init"]["sha256"]
+    res = cli.invoke(app, [*base, "--out", str(tmp_path / "wide"), *TINY, "--param", "planes=4-4-8-8-8-8-4-8",
+                           "--param", f"init={first / 'best.pt'}"])
+    assert res.exit_code == 2 and "network widths" in res.output
