@@ -5,14 +5,18 @@ A full re-run steps every scan of every cell: its method time is each row's own 
 cells that differ after the network included, as they ran). A revalidation
 (``leaderboard --revalidate``) steps only its probes: each revalidated row's ``revalidation`` record
 keeps the scans its probe stepped and their CPU time. Both are printed per suite, in core-hours, and
-the headline is their ratio (the goal: at most a tenth). Data simulation is left out of both: a world
-is built once per machine and cached.
+the headline is their ratio (the goal: at most a tenth). A revalidated row ran its probes with the
+code that is current now, so ``now_core_h`` prices a full re-run at today's speed: the probes' CPU
+time per step times the row's scans (a row that was re-run, not revalidated, is priced by its own
+``cpu_ms_mean``). Data simulation is left out of all three: a world is built once per machine and
+cached.
 
     python benchmarks/leaderboard_cost.py [--out leaderboard] [--quick]
 
 ``--quick`` reads the first suite only. Last line: ``revalidate_vs_rerun=`` (method time),
 ``steps_ratio=`` (scans the probes stepped over the revalidated cells' scans), ``rerun_core_h=``,
-``revalidate_core_h=``, ``revalidated_cells=``.
+``revalidate_core_h=``, ``now_core_h=`` (a full re-run at the speed of the current code),
+``revalidated_cells=``.
 """
 
 from __future__ import annotations
@@ -29,10 +33,19 @@ from mos4d_bench.report.leaderboard import leaderboard_suites
 def suite_cost(table: Path) -> dict[str, float]:
     board = pd.read_csv(table)
     ok = board[board["status"] == "ok"]
-    rerun_s = float((pd.to_numeric(ok["cpu_ms_mean"], errors="coerce").fillna(0.0) * ok["n_scans"]).sum()) / 1e3
-    records = [json.loads(r) for r in ok.get("revalidation", pd.Series(dtype=object)).dropna()]
-    records = [r for r in records if r.get("ok") and "cpu_s" in r]
-    return {"cells": len(ok), "scans": float(sum(r["of"] for r in records)), "rerun_s": rerun_s,
+    own_s = pd.to_numeric(ok["cpu_ms_mean"], errors="coerce").fillna(0.0) * ok["n_scans"] / 1e3
+    rerun_s = float(own_s.sum())
+    records = []
+    now_s = 0.0
+    for raw, own, scans in zip(ok.get("revalidation", pd.Series([None] * len(ok), index=ok.index)), own_s,
+                               ok["n_scans"], strict=True):
+        record = json.loads(raw) if isinstance(raw, str) else None
+        if record and record.get("ok") and "cpu_s" in record and record.get("steps"):
+            records.append(record)
+            now_s += record["cpu_s"] / record["steps"] * float(scans)
+        else:
+            now_s += float(own)
+    return {"cells": len(ok), "scans": float(sum(r["of"] for r in records)), "rerun_s": rerun_s, "now_s": now_s,
             "revalidated": len(records),
             "probe_steps": float(sum(r["steps"] for r in records)), "probe_s": float(sum(r["cpu_s"] for r in records))}
 
@@ -45,18 +58,21 @@ def main() -> None:
     stems = [Path(p).stem for p in leaderboard_suites()]
     if args.quick:
         stems = stems[:1]
-    total = {"cells": 0, "scans": 0.0, "rerun_s": 0.0, "revalidated": 0, "probe_steps": 0.0, "probe_s": 0.0}
-    print(f"{'suite':32s} {'cells':>5s} {'re-run core-h':>13s} {'revalidated':>11s} {'probe core-h':>12s}")
+    total = {"cells": 0, "scans": 0.0, "rerun_s": 0.0, "now_s": 0.0, "revalidated": 0, "probe_steps": 0.0,
+             "probe_s": 0.0}
+    print(f"{'suite':32s} {'cells':>5s} {'re-run core-h':>13s} {'now core-h':>10s} {'revalidated':>11s} "
+          f"{'probe core-h':>12s}")
     for stem in stems:
         cost = suite_cost(args.out / f"{stem}.csv")
         for key in total:
             total[key] += cost[key]
-        print(f"{stem:32s} {cost['cells']:5d} {cost['rerun_s'] / 3600:13.3f} {cost['revalidated']:11d} "
-              f"{cost['probe_s'] / 3600:12.3f}")
+        print(f"{stem:32s} {cost['cells']:5d} {cost['rerun_s'] / 3600:13.3f} {cost['now_s'] / 3600:10.3f} "
+              f"{cost['revalidated']:11d} {cost['probe_s'] / 3600:12.3f}")
     ratio = total["probe_s"] / total["rerun_s"] if total["rerun_s"] else float("nan")
     steps = total["probe_steps"] / total["scans"] if total["scans"] else float("nan")
     print(f"revalidate_vs_rerun={ratio:.4f} steps_ratio={steps:.4f} rerun_core_h={total['rerun_s'] / 3600:.3f} "
-          f"revalidate_core_h={total['probe_s'] / 3600:.3f} revalidated_cells={total['revalidated']} "
+          f"revalidate_core_h={total['probe_s'] / 3600:.3f} now_core_h={total['now_s'] / 3600:.3f} "
+          f"revalidated_cells={total['revalidated']} "
           f"cells={total['cells']}")
 
 
