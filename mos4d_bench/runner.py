@@ -198,6 +198,13 @@ def _replay(method: Method, env: ReplayEnv, clock: _Clock, recorder: _Recorder, 
                                     "but the method's horizon is 0 (online only)")
 
 
+def _latency_parts(method: Method) -> dict[str, float] | None:
+    """The method's own split of its step (mapmos: map update, network, belief), mean ms per step; None
+    for a method that keeps none. Its parts are timed inside the step, so they sum to at most its latency."""
+    parts = getattr(method, "latency_parts", None)
+    return {k: round(float(v), 4) for k, v in parts().items()} if callable(parts) else None
+
+
 def _summarise(env: ReplayEnv, method: Method, spec: str | None, clock: _Clock, wall: float, seed: int,
                memory: PeakMemory, load: tuple[float | None, float | None]) -> dict[str, Any]:
     scores = env.scorer.result()
@@ -219,6 +226,7 @@ def _summarise(env: ReplayEnv, method: Method, spec: str | None, clock: _Clock, 
         **clock.recorder.summary(),
         **clock.recorder.cpu_summary(),
         "latency_measured": clock.timed,  # False: imported labels, latency not measured (None above)
+        "latency_parts_ms": _latency_parts(method),
         "n_scans": scores["n_scans"],
         "n_labeled_scans": scores["n_labeled_scans"],
         "peak_rss_mb": memory.peak_mb(),  # this run's own peak, not the process's

@@ -21,7 +21,8 @@ Variants (the paper's ablation): ``map=false`` (scan only), ``belief=false`` (th
 logits; online only), ``delay=1`` (no delay: final = online). Points outside the range score 0.
 Settings a user leaves out come from the weights (``settings.py``), else the release's.
 ``timing`` holds the last step's parts (``map_ms``, ``network_ms``, ``belief_ms``) and
-:meth:`latency_parts` their means since ``reset``; the runner does not read them.
+:meth:`latency_parts` their means since ``reset``, which the runner writes to ``summary.json`` as
+``latency_parts_ms``.
 """
 
 from __future__ import annotations

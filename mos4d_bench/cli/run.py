@@ -42,6 +42,9 @@ def summary_table(summary: dict, title: str) -> Table:
         if isinstance(value, float) and ci and None not in ci:
             text += f" [{ci[0]:.4f}, {ci[1]:.4f}]"
         table.add_row(key, text)
+        if key == "latency_ms_p99" and summary.get("latency_parts_ms"):  # the method's own split of a step
+            parts = ", ".join(f"{k.removesuffix('_ms')} {v:.1f}" for k, v in summary["latency_parts_ms"].items())
+            table.add_row("latency parts (mean ms)", parts)
     return table
 
 

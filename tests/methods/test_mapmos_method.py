@@ -3,15 +3,20 @@ variants, and ``check_method`` on the real network."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import torch
 
 from mos4d_bench.checks import check_method
+from mos4d_bench.datasets import open_sequence
 from mos4d_bench.method import SequenceInfo, make_method
 from mos4d_bench.methods.mapmos import method as mapmos
 from mos4d_bench.methods.mapmos.network import build_network
 from mos4d_bench.methods.mapmos.settings import weights_bundle
+from mos4d_bench.runner import run
+from mos4d_bench.testing import write_toy_sequence
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -111,6 +116,16 @@ def test_latency_parts_are_recorded(weights):
     parts = method.latency_parts()
     assert set(parts) == {"map_ms", "network_ms", "belief_ms"} and all(v >= 0 for v in parts.values())
     assert method.timing["scan_points_in"] == 2 and method.timing["map_points_in"] == 2
+
+
+def test_the_runner_writes_the_latency_parts(weights, tmp_path):
+    write_toy_sequence(tmp_path, "00", n_scans=4, n_points=300, seed=0)
+    seq = open_sequence(tmp_path, "00")
+    summary = run(f"mapmos:weights={weights}", seq, out=tmp_path / "out")
+    parts = json.loads((tmp_path / "out" / "summary.json").read_text())["latency_parts_ms"]
+    assert parts == summary["latency_parts_ms"] and set(parts) == {"map_ms", "network_ms", "belief_ms"}
+    assert 0 < sum(parts.values()) <= summary["latency_ms_mean"]  # timed inside the step
+    assert run("static", seq)["latency_parts_ms"] is None  # a method that keeps no split
 
 
 @pytest.mark.parametrize("variant", ["", ",map=false,belief=false", ",delay=1"])
