@@ -238,11 +238,16 @@ def write_nuscenes(root, version="v1.0-mini", scene="scene-0001"):
         (tables / f"{name}.json").write_text(json.dumps(table))
     truth["keyframe"] = kinds
     return truth
-@pytest.fixture(params=["projection", "pairs"])
+@pytest.fixture(params=["fused", "projection", "pairs"])
 def conv_path(request, monkeypatch):
-    """Run a test once with each of the sparse engine's two convolution paths forced."""
-    from mos4d_bench.sparse import functional
+    """Run a test once with each of the sparse engine's CPU convolution paths forced: the fused compiled
+    one (skipped, saying so, where it cannot be built) and the two pure-torch ones (its reference)."""
+    from mos4d_bench.sparse import functional, fused_conv
 
+    fused = request.param == "fused"
+    if fused and not fused_conv.available():
+        pytest.skip("the fused CPU convolution is unavailable here (no C++ compiler, or MOS4D_SPARSE_FUSED=0)")
+    monkeypatch.setattr(functional, "use_fused", lambda *args: fused and fused_conv.supports(*args))
     monkeypatch.setattr(functional, "use_pairs", lambda *args: request.param == "pairs")
     return request.param
 

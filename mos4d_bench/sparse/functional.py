@@ -2,7 +2,11 @@
 
 ``out[o] = sum_k in[i] @ W[k]`` over the map's pairs ``(i, o)`` of offset ``k``.
 
-Two exact ways to compute it, chosen per layer by a cost estimate (:func:`use_pairs`):
+On a CPU every layer takes the fused path (:mod:`.fused_conv`, compiled on first use): one
+pass that gathers, multiplies and accumulates per output row, forward and backward
+(:func:`use_fused`). Without a compiler, with ``MOS4D_SPARSE_FUSED=0``, for other dtypes
+and on CUDA, two exact pure-torch ways compute it, chosen per layer by a cost estimate
+(:func:`use_pairs`); they are also the reference the fused path is tested against:
 
 - the projection path (:mod:`.proj_conv`): dense GEMMs over every (input, offset) slot and
   one fused gather-reduce; it suits large, thin layers (the fine levels of the U-Net),
@@ -20,7 +24,7 @@ from __future__ import annotations
 
 import torch
 
-from . import pair_conv, proj_conv
+from . import fused_conv, pair_conv, proj_conv
 from .kernel_map import KernelMap
 
 # Elements of the projection buffer ``Y`` per offset group (128 MB of float32): fewer,
@@ -38,6 +42,11 @@ _PAIR_CHANNEL_NS = 0.5
 _PAIR_FLOP_NS = 0.04
 _SLOT_NS = 1.0
 _SLOT_CHANNEL_NS = 0.026
+
+
+def use_fused(device: torch.device, dtype: torch.dtype) -> bool:
+    """True when the fused compiled path runs this layer (CPU, float32/float64, library built)."""
+    return fused_conv.supports(device, dtype)
 
 
 def use_pairs(kmap: KernelMap, c_in: int, c_out: int, device: torch.device) -> bool:
@@ -70,6 +79,8 @@ def _forward(features, weight, kmap, keep):
     if n_in == 0 or kmap.n_out == 0:
         return features.new_zeros((kmap.n_out, c_out)), "empty", None
     features = features.contiguous()
+    if use_fused(features.device, features.dtype):
+        return fused_conv.forward(features, weight, kmap), "fused", None
     if c_in == 1:
         cols = proj_conv.im2col_single(features, kmap, scratch=not keep)
         return torch.mm(cols, weight[:, 0, :]), "single", (cols if keep else None)
@@ -95,7 +106,9 @@ class _SparseConv(torch.autograd.Function):
             return (torch.zeros_like(features) if need_in else None,
                     torch.zeros_like(weight) if need_w else None, None, None)
         grad_out = grad_out.contiguous()
-        if path == "pairs":
+        if path == "fused":
+            grad_in, grad_w = fused_conv.backward(features, weight, grad_out, kmap, need_in, need_w)
+        elif path == "pairs":
             grad_in, grad_w = pair_conv.backward(features, weight, grad_out, kmap, need_in, need_w)
         elif path == "single":  # the forward's im2col gives the weight gradient
             grad_w = torch.mm(saved.t(), grad_out).unsqueeze(1) if need_w else None
