@@ -23,8 +23,10 @@ namespace {
 
 constexpr int64_t BLOCK = 128;        // output rows per task of gather_mm
 constexpr int64_t WBLOCK = 256;       // output rows per panel of weight_grad
-constexpr int64_t CHUNK_ROWS = 8192;  // output rows per partial dw (at most MAX_CHUNKS)
+constexpr int64_t CHUNK_ROWS = 2048;  // output rows per partial dw (at most MAX_CHUNKS)
 constexpr int64_t MAX_CHUNKS = 16;
+constexpr int DENSE_LIMIT = 8;        // input channels x output vectors up to which gather_mm goes dense
+constexpr int KGROUP = 16;            // offsets whose pairs are listed in one pass over a block's table
 constexpr int VBYTES = 32;            // one AVX register; two SSE ones where there is no AVX
 
 template <typename T>
@@ -42,6 +44,13 @@ inline typename Vec<T>::type load(const T* p) {
 
 template <typename T>
 inline void store(T* p, typename Vec<T>::type v) { std::memcpy(p, &v, sizeof(v)); }
+
+// a when yes, else b, without a branch (whether a slot is present is not predictable).
+template <typename T>
+inline const T* pick(bool yes, const T* a, const T* b) {
+  const uintptr_t mask = uintptr_t(0) - uintptr_t(yes);
+  return reinterpret_cast<const T*>((reinterpret_cast<uintptr_t>(a) & mask) | (reinterpret_cast<uintptr_t>(b) & ~mask));
+}
 
 // Rows (of the output) or channels (of dw) accumulated at once: R * NV accumulators plus
 // NV for a row of W within the 16 vector registers.
@@ -84,41 +93,94 @@ void rows_times_w_any(const T* const* src, const int32_t* rows, int n, const T* 
   }
 }
 
+// Thin layers (few channels): R rows at a time straight into registers, every slot of the
+// table computed, an absent input read as a row of zeros. Wasted multiply-adds on the absent
+// slots cost less here than listing the present ones; the sums are the same, in the same order.
+template <typename T, int NV>
+void gather_mm_dense(const T* src, int64_t n_src, int ci, const T* w, const int32_t* table,
+                     int64_t n_out, int K, bool reverse, T* out, int threads) {
+  using V = typename Vec<T>::type;
+  constexpr int L = Vec<T>::lanes, CO = NV * L, R = at_once(NV);
+  const int64_t groups = (n_out + R - 1) / R;
+  std::vector<T> zeros(ci, T(0));
+#pragma omp parallel for num_threads(threads) schedule(dynamic, 64)
+  for (int64_t gi = 0; gi < groups; ++gi) {
+    const int64_t o0 = gi * R;
+    const int nr = int(std::min<int64_t>(R, n_out - o0));
+    V a[R][NV] = {};
+    const T* p[R];
+    for (int k = 0; k < K; ++k) {
+      const int64_t col = reverse ? K - 1 - k : k;
+      for (int r = 0; r < R; ++r) {  // a group past the end repeats its last row, absent
+        const uint32_t i = uint32_t(table[std::min<int64_t>(o0 + r, n_out - 1) * K + col]);
+        p[r] = pick(i < uint64_t(n_src) && r < nr, src + int64_t(i) * ci, zeros.data());
+      }
+      const T* wk = w + int64_t(k) * ci * CO;
+      for (int c = 0; c < ci; ++c) {
+        V wv[NV];
+        for (int v = 0; v < NV; ++v) wv[v] = load(wk + int64_t(c) * CO + v * L);
+        for (int r = 0; r < R; ++r) {
+          const T xv = p[r][c];
+          for (int v = 0; v < NV; ++v) a[r][v] += xv * wv[v];
+        }
+      }
+    }
+    for (int r = 0; r < nr; ++r)
+      for (int v = 0; v < NV; ++v) store(out + (o0 + r) * CO + v * L, a[r][v]);
+  }
+}
+
 // NV > 0: co = NV vectors; NV == 0: any co.
 template <typename T, int NV>
 void gather_mm(const T* src, int64_t n_src, int ci, const T* w, int co, const int32_t* table,
                int64_t n_out, int K, bool reverse, T* out, int threads) {
+  if constexpr (NV > 0) {
+    if (ci * NV <= DENSE_LIMIT) return gather_mm_dense<T, NV>(src, n_src, ci, w, table, n_out, K, reverse, out, threads);
+  }
   constexpr int R = NV > 0 ? at_once(NV) : 1;
+  constexpr int64_t LIST = BLOCK + R;
   const int64_t blocks = (n_out + BLOCK - 1) / BLOCK;
 #pragma omp parallel num_threads(threads)
   {
     std::vector<T> acc((BLOCK + 1) * co), zeros(ci, T(0));  // row BLOCK: where padding rows go
-    int32_t rows[BLOCK + R];
-    const T* from[BLOCK + R];
+    std::vector<int32_t> rows(KGROUP * LIST);
+    std::vector<const T*> from(KGROUP * LIST);
+    int cnt[KGROUP];
 #pragma omp for schedule(dynamic, 4)
     for (int64_t b = 0; b < blocks; ++b) {
       const int64_t o0 = b * BLOCK, nb = std::min(BLOCK, n_out - o0);
       std::fill(acc.begin(), acc.begin() + nb * co, T(0));
-      for (int k = 0; k < K; ++k) {
-        const int64_t col = reverse ? K - 1 - k : k;
-        int n = 0;
-        for (int64_t r = 0; r < nb; ++r) {  // branch-free: a third to a half of the slots are present
-          const uint32_t i = uint32_t(table[(o0 + r) * K + col]);
-          const bool present = i < uint64_t(n_src);
-          rows[n] = int32_t(r);
-          from[n] = src + (present ? int64_t(i) : 0) * ci;
-          n += present;
-        }
-        if (n == 0) continue;
-        const T* wk = w + int64_t(k) * ci * co;
-        if constexpr (NV > 0) {
-          for (; n % R; ++n) {
-            rows[n] = int32_t(BLOCK);
-            from[n] = zeros.data();
+      for (int k0 = 0; k0 < K; k0 += KGROUP) {
+        const int kn = std::min(KGROUP, K - k0);
+        // the block's pairs of KGROUP offsets, listed per offset in one pass over its table rows
+        // (branch-free: a third to a half of the slots are present)
+        for (int kk = 0; kk < kn; ++kk) cnt[kk] = 0;
+        for (int64_t r = 0; r < nb; ++r) {
+          const int32_t* trow = table + (o0 + r) * K;
+          for (int kk = 0; kk < kn; ++kk) {
+            const uint32_t i = uint32_t(trow[reverse ? K - 1 - k0 - kk : k0 + kk]);
+            const bool present = i < uint64_t(n_src);
+            const int64_t at = kk * LIST + cnt[kk];
+            rows[at] = int32_t(r);
+            from[at] = pick(present, src + int64_t(i) * ci, src);
+            cnt[kk] += present;
           }
-          rows_times_w<T, NV>(from, rows, n, wk, ci, acc.data());
-        } else {
-          rows_times_w_any<T>(from, rows, n, wk, ci, co, acc.data());
+        }
+        for (int kk = 0; kk < kn; ++kk) {
+          int n = cnt[kk];
+          if (n == 0) continue;
+          int32_t* rk = rows.data() + kk * LIST;
+          const T** fk = from.data() + kk * LIST;
+          const T* wk = w + int64_t(k0 + kk) * ci * co;
+          if constexpr (NV > 0) {
+            for (; n % R; ++n) {
+              rk[n] = int32_t(BLOCK);
+              fk[n] = zeros.data();
+            }
+            rows_times_w<T, NV>(fk, rk, n, wk, ci, acc.data());
+          } else {
+            rows_times_w_any<T>(fk, rk, n, wk, ci, co, acc.data());
+          }
         }
       }
       std::memcpy(out + o0 * co, acc.data(), sizeof(T) * nb * co);
@@ -170,32 +232,86 @@ void outer_sum(const T* const* xs, const T* const* gs, int n, int ci, int co, T*
   }
 }
 
+// Thin layers: dw[k] of CI x NV vectors in registers over a panel of rows, every slot of the
+// table visited (an absent input is a row of zeros), U partial sums over alternate rows
+// (added at the end of the panel) so that a one-channel layer is not one dependent chain.
+template <typename T, int CI, int NV>
+void weight_grad_dense(const T* x, int64_t n_in, const T* g, const int32_t* table, int64_t n_out, int K,
+                       T* parts, int64_t chunks, int threads) {
+  using V = typename Vec<T>::type;
+  constexpr int L = Vec<T>::lanes, CO = NV * L, U = CI * NV >= 4 ? 1 : 4 / (CI * NV);
+  constexpr int64_t PANEL = 64;  // rows: the panel's table stays in L1 across its offsets
+  const int64_t size = int64_t(K) * CI * CO;
+  const T zeros[CI] = {};
+#pragma omp parallel for num_threads(threads) schedule(dynamic, 1)
+  for (int64_t ch = 0; ch < chunks; ++ch) {
+    T* part = parts + ch * size;
+    const int64_t lo = n_out * ch / chunks, hi = n_out * (ch + 1) / chunks;
+    for (int64_t o0 = lo; o0 < hi; o0 += PANEL) {
+      const int64_t nb = std::min(PANEL, hi - o0);
+      for (int k = 0; k < K; ++k) {
+        V a[U][CI][NV] = {};
+        for (int64_t r0 = 0; r0 < nb; r0 += U)
+          for (int u = 0; u < U; ++u) {  // rows past the panel: its last row, absent
+            const int64_t o = o0 + std::min<int64_t>(r0 + u, nb - 1);
+            const uint32_t i = uint32_t(table[o * K + k]);
+            const T* xr = pick(i < uint64_t(n_in) && r0 + u < nb, x + int64_t(i) * CI, zeros);
+            const T* gr = g + o * CO;
+            for (int c = 0; c < CI; ++c)
+              for (int v = 0; v < NV; ++v) a[u][c][v] += xr[c] * load(gr + v * L);
+          }
+        T* d = part + int64_t(k) * CI * CO;
+        for (int c = 0; c < CI; ++c)
+          for (int v = 0; v < NV; ++v) {
+            V sum = a[0][c][v];
+            for (int u = 1; u < U; ++u) sum += a[u][c][v];
+            store(d + c * CO + v * L, load(d + c * CO + v * L) + sum);
+          }
+      }
+    }
+  }
+}
+
 template <typename T, int NV>
 void weight_grad(const T* x, int64_t n_in, int ci, const T* g, int co, const int32_t* table,
                  int64_t n_out, int K, T* dw, int threads) {
   const int64_t size = int64_t(K) * ci * co;
   const int64_t chunks = std::max<int64_t>(1, std::min(MAX_CHUNKS, (n_out + CHUNK_ROWS - 1) / CHUNK_ROWS));
   std::vector<T> parts(chunks * size, T(0));
+  bool dense = false;
+  if constexpr (NV == 1) {
+    dense = ci == 1 || ci == 8;
+    if (ci == 1) weight_grad_dense<T, 1, 1>(x, n_in, g, table, n_out, K, parts.data(), chunks, threads);
+    if (ci == 8) weight_grad_dense<T, 8, 1>(x, n_in, g, table, n_out, K, parts.data(), chunks, threads);
+  }
 #pragma omp parallel num_threads(threads)
   {
-    const T* xs[WBLOCK];
-    const T* gs[WBLOCK];
+    std::vector<const T*> xs(KGROUP * WBLOCK), gs(KGROUP * WBLOCK);
+    int cnt[KGROUP];
 #pragma omp for schedule(dynamic, 1)
-    for (int64_t ch = 0; ch < chunks; ++ch) {
+    for (int64_t ch = 0; ch < (dense ? 0 : chunks); ++ch) {
       T* part = parts.data() + ch * size;
       const int64_t lo = n_out * ch / chunks, hi = n_out * (ch + 1) / chunks;
       for (int64_t o0 = lo; o0 < hi; o0 += WBLOCK) {
         const int64_t nb = std::min(WBLOCK, hi - o0);
-        for (int k = 0; k < K; ++k) {
-          int n = 0;
+        for (int k0 = 0; k0 < K; k0 += KGROUP) {
+          const int kn = std::min(KGROUP, K - k0);
+          for (int kk = 0; kk < kn; ++kk) cnt[kk] = 0;
           for (int64_t r = 0; r < nb; ++r) {
-            const uint32_t i = uint32_t(table[(o0 + r) * K + k]);
-            const bool present = i < uint64_t(n_in);
-            xs[n] = x + (present ? int64_t(i) : 0) * ci;
-            gs[n] = g + (o0 + r) * co;
-            n += present;
+            const int32_t* trow = table + (o0 + r) * K + k0;
+            for (int kk = 0; kk < kn; ++kk) {
+              const uint32_t i = uint32_t(trow[kk]);
+              const bool present = i < uint64_t(n_in);
+              const int64_t at = kk * WBLOCK + cnt[kk];
+              xs[at] = pick(present, x + int64_t(i) * ci, x);
+              gs[at] = g + (o0 + r) * co;
+              cnt[kk] += present;
+            }
           }
-          if (n) outer_sum<T, NV>(xs, gs, n, ci, co, part + int64_t(k) * ci * co);
+          for (int kk = 0; kk < kn; ++kk)
+            if (cnt[kk])
+              outer_sum<T, NV>(xs.data() + kk * WBLOCK, gs.data() + kk * WBLOCK, cnt[kk], ci, co,
+                               part + int64_t(k0 + kk) * ci * co);
         }
       }
     }

@@ -51,7 +51,7 @@ from .kernel_map import KernelMap
 
 SOURCE = Path(__file__).with_name("fused_conv.cpp")
 # sha256 of fused_conv.cpp's bytes (see the module doc)
-SOURCE_SHA256 = "6dbd7e0bbe0f0ddc5f74e8bba09cfba5d7984fbd37b8ad340c71646159413874"
+SOURCE_SHA256 = "51c5766078b3bfef7837e666753399d0f37ba8cfea9d92d185b58b4b0c11f3c2"
 FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-std=c++17")
 ENV = "MOS4D_SPARSE_FUSED"
 ABI = 1  # mos4d_fused_abi() of a library this module can call
