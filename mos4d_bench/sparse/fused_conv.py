@@ -6,12 +6,17 @@ accumulates into a private buffer, offsets in ascending order, then writes the r
 no projection buffer over absent slots (the projection path's cost), no per-offset
 gather and scatter through memory (the pair path's), no atomics. Rows are taken 64 at a
 time, offset by offset, so that ``W[k]`` stays in cache for the block; the inner
-row-times-matrix is compiled per output width (1-96 channels) so that its accumulators
-live in vector registers. Backward: the input gradient is the same kernel over the
-transposed table with ``W[k]^T`` (a symmetric map's own table read with the offsets
+row-times-matrix is compiled per output width (8-96 channels) so that its accumulators
+live in vector registers. A block's present pairs are listed per offset in one pass over
+its table rows; thin layers (up to 8 input channels into one vector of 8 outputs) instead
+compute every slot, an absent input read as zeros, which costs less than listing them.
+Backward (``fused_grad.cpp`` for the weight gradient): the input gradient is the same kernel
+over the transposed table with ``W[k]^T`` (a symmetric map's own table read with the offsets
 reversed, so nothing is built); the weight gradient sums ``x_i^T g_o`` per offset over
-gathered panels of pairs, a partial sum per chunk of output rows and the chunks added in
-a fixed order. Neither result depends on the thread count.
+listed panels of pairs, a partial sum per chunk of output rows and the chunks added in a
+fixed order. No result depends on the thread count. Summation per output row is offset by
+offset, ascending, as in the projection path's gather, so results differ from the
+pure-torch paths only by the order within each product (last bits of float32).
 
 Why ctypes and not ``torch.utils.cpp_extension``: the kernel needs raw pointers only, so it
 is plain C++ with a C ABI and OpenMP; without torch's headers it compiles in seconds
@@ -28,8 +33,8 @@ or when the build fails, one warning says so and the pure-torch paths are used.
 ``MOS4D_SPARSE_FUSED=0`` switches this path off.
 
 Results are fingerprinted on the Python sources they import (:mod:`mos4d_bench.fingerprint`),
-which do not include the C++ file: ``SOURCE_SHA256`` pins it, so that a change to the kernel is
-a change to this module too. A source that does not match is not built (the pure-torch paths
+which do not include the C++ files: ``SOURCE_SHA256`` pins them, so that a change to a kernel
+is a change to this module too. Sources that do not match are not built (the pure-torch paths
 run, after the warning); a test checks the pin.
 """
 
@@ -49,9 +54,9 @@ import torch
 
 from .kernel_map import KernelMap
 
-SOURCE = Path(__file__).with_name("fused_conv.cpp")
-# sha256 of fused_conv.cpp's bytes (see the module doc)
-SOURCE_SHA256 = "51c5766078b3bfef7837e666753399d0f37ba8cfea9d92d185b58b4b0c11f3c2"
+SOURCES = tuple(Path(__file__).with_name(name) for name in ("fused_conv.h", "fused_conv.cpp", "fused_grad.cpp"))
+# sources_sha256() of the files above (see the module doc)
+SOURCE_SHA256 = "ab386ef2c2baa509ef9bf738fb2d750486799115cf0a82084e6596b62560620e"
 FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-std=c++17")
 ENV = "MOS4D_SPARSE_FUSED"
 ABI = 1  # mos4d_fused_abi() of a library this module can call
@@ -94,6 +99,14 @@ def library() -> ctypes.CDLL | None:
     return _state["lib"]
 
 
+def sources_sha256() -> str:
+    """sha256 over the C++ sources' names and bytes."""
+    digest = hashlib.sha256()
+    for path in SOURCES:
+        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
 def cache_dir() -> Path:
     return Path(os.environ.get("MOS4D_BENCH_CACHE") or Path.home() / ".cache" / "mos4d-bench") / "sparse-fused"
 
@@ -117,11 +130,10 @@ def _cpu_id() -> str:
 def _build() -> Path:
     cxx = _compiler()
     version = subprocess.run([cxx, "--version"], capture_output=True, text=True, timeout=60).stdout
-    source = SOURCE.read_bytes()
-    if hashlib.sha256(source).hexdigest() != SOURCE_SHA256:
-        raise RuntimeError(f"{SOURCE.name} does not match fused_conv.SOURCE_SHA256")
-    key = hashlib.sha256(b"\0".join([source, version.encode(), " ".join(FLAGS).encode(),
-                                     _cpu_id().encode()])).hexdigest()[:16]
+    source = sources_sha256()
+    if source != SOURCE_SHA256:
+        raise RuntimeError("the C++ sources do not match fused_conv.SOURCE_SHA256")
+    key = hashlib.sha256("\0".join([source, version, " ".join(FLAGS), _cpu_id()]).encode()).hexdigest()[:16]
     folder = cache_dir()
     target = folder / f"fused_conv-{key}.so"
     if target.exists():
@@ -130,7 +142,8 @@ def _build() -> Path:
     fd, tmp = tempfile.mkstemp(suffix=".so", dir=folder)
     os.close(fd)
     try:
-        done = subprocess.run([cxx, *FLAGS, str(SOURCE), "-o", tmp], capture_output=True, text=True, timeout=600)
+        sources = [str(p) for p in SOURCES if p.suffix == ".cpp"]
+        done = subprocess.run([cxx, *FLAGS, *sources, "-o", tmp], capture_output=True, text=True, timeout=600)
         if done.returncode != 0:
             raise RuntimeError(f"{Path(cxx).name} failed: {(done.stderr or done.stdout).strip()}")
         os.replace(tmp, target)  # atomic: concurrent first uses each build, one file wins

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import warnings
 
 import pytest
@@ -151,5 +150,6 @@ def test_builds_into_a_fresh_cache(monkeypatch, tmp_path):
 
 
 def test_source_is_pinned():
-    """A change to the C++ kernel must change fused_conv.py, which result fingerprints cover."""
-    assert hashlib.sha256(fused_conv.SOURCE.read_bytes()).hexdigest() == fused_conv.SOURCE_SHA256
+    """A change to a C++ kernel must change fused_conv.py, which result fingerprints cover."""
+    assert fused_conv.sources_sha256() == fused_conv.SOURCE_SHA256
+    assert all(path.is_file() for path in fused_conv.SOURCES)
