@@ -1,6 +1,7 @@
-"""A sparse N-D convolution engine in pure torch with MinkowskiEngine semantics.
+"""A sparse N-D convolution engine in torch with MinkowskiEngine semantics.
 
-Runs the same code on CPU and CUDA and is differentiable throughout. Main entry points:
+Runs the same pure-torch code on CPU and CUDA and is differentiable throughout; on a CPU its
+convolutions take a fused compiled path when a C++ compiler is there. Main entry points:
 
 - :class:`SparseTensor` ``(coordinates, features, tensor_stride=1)``: integer
   coordinates ``[batch, x, y, z, t]`` and features; tensors derived from one input share
@@ -21,11 +22,13 @@ Runs the same code on CPU and CUDA and is differentiable throughout. Main entry 
 Modules: ``coords`` (first-occurrence unique rows, the trie :class:`CoordinateIndex`),
 ``kernel_map`` (offsets, kernel tables, gather plans and per-offset pairs, cached for the
 backward), ``tensor`` (SparseTensor, the coordinate manager), ``quantize``, ``functional``
-(the differentiable conv op and the per-layer choice between its two exact paths:
-``proj_conv``, dense projection + fused gather-reduce for large thin layers, and
-``pair_conv``, gather-GEMM-scatter per offset for coarse wide ones; ``GROUP_ELEMENTS``
-bounds the scratch memory), ``conv``, ``nn``, ``workspace`` (reused scratch buffers; one
-engine call at a time per process).
+(the differentiable conv op and the per-layer choice of its path: on a CPU ``fused_conv``,
+one compiled pass per layer, built on first use with the machine's C++ compiler and cached
+(``MOS4D_SPARSE_FUSED=0`` switches it off); otherwise, and as its reference, two exact
+pure-torch paths: ``proj_conv``, dense projection + fused gather-reduce for large thin
+layers, and ``pair_conv``, gather-GEMM-scatter per offset for coarse wide ones;
+``GROUP_ELEMENTS`` bounds the scratch memory), ``conv``, ``nn``, ``workspace`` (reused
+scratch buffers; one engine call at a time per process).
 """
 
 from .conv import Conv, ConvTranspose
