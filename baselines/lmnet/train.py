@@ -196,8 +196,8 @@ def train(config: TrainConfig) -> dict[str, Any]:
     net_config = {**geometry, "n_residuals": n_res, "widths": opts["widths"], "dropout": float(opts["dropout"]),
                   "min_range": ranges[0], "max_range": ranges[1], "convention": opts["convention"]}
     model = build_network(net_config)
-    if init is not None:
-        norm = warm_start(model, init, net_config, load=not config.resume)
+    if init is not None:  # loaded even with --resume: Run.open restores last.pt over it when there is one
+        norm = warm_start(model, init, net_config)
     optimizer = torch.optim.Adam(model.parameters(), lr=float(opts["lr"]), weight_decay=float(opts["weight_decay"]))
     init_record = warmstart.init_record(init, WEIGHTS_DIR)
     run = Run.open(config, model, optimizer, best_key="best_iou", sequences=train_seqs + val_seqs,

@@ -16,7 +16,7 @@ belief_range 150 (stored for the method), map true (false: the scan-only variant
 ``8-16-32-64-64-32-16-8``, init_dim 8, lr 1e-4, lr_decay 0.99, weight_decay 1e-4, pos_weight 1, batch 1,
 samples_per_epoch 100, stride 1, val_stride 4, threads 1, save_every 20, budget_s none, plateau none,
 min_epochs 10, init none (weights to start from: a path, or a shipped model's name; its network widths
-and voxel size must be this run's; a resumed run keeps its own weights), eval_scans 100 (the method
+and voxel size must be this run's; a resumed run continues from its own last.pt), eval_scans 100 (the method
 through the harness on that many scans of each validation sequence with ``best.pt`` at the end,
 online and final IoU on the card; 0 skips it).
 """
@@ -66,8 +66,8 @@ def options(params: dict[str, Any]) -> dict[str, Any]:
     return p
 
 
-def warm_start(model, path: Path, p: dict[str, Any], load: bool) -> None:
-    """Start from ``path``'s network (read as data) when ``load``; its widths and voxel size must be the run's."""
+def warm_start(model, path: Path, p: dict[str, Any]) -> None:
+    """Start from ``path``'s network (read as data); its widths and voxel size must be the run's."""
     start = read_weights(path)
     if list(start.planes) != list(p["planes"]) or start.init_dim != int(p["init_dim"]):
         raise ValueError(f"init: {path} has network widths {list(start.planes)} (init_dim {start.init_dim}), this run "
@@ -75,8 +75,7 @@ def warm_start(model, path: Path, p: dict[str, Any], load: bool) -> None:
     stored = start.settings.get("voxel_size")
     if stored is not None and abs(float(stored) - float(p["voxel_size"])) > 1e-9:
         raise ValueError(f"init: {path} was trained at voxel_size {stored}, this run uses {p['voxel_size']}")
-    if load:
-        model.load_state_dict(start.state_dict)
+    model.load_state_dict(start.state_dict)
 
 
 def network_input(sample: dict[str, np.ndarray], use_map: bool) -> dict[str, np.ndarray]:
@@ -161,8 +160,8 @@ def train(config: TrainConfig) -> dict[str, Any]:
     net_config = {"planes": p["planes"], "init_dim": int(p["init_dim"]), "in_channels": 1, "out_channels": 1}
 
     model = build_network(p["planes"], int(p["init_dim"]))
-    if init is not None:
-        warm_start(model, init, p, load=not config.resume)
+    if init is not None:  # loaded even with --resume: Run.open restores last.pt over it when there is one
+        warm_start(model, init, p)
     optimizer = torch.optim.Adam(model.parameters(), lr=float(p["lr"]), weight_decay=float(p["weight_decay"]))
     run = Run.open(config, model, optimizer, best_key="best_iou", sequences=train_seqs + val_seqs,
                    params={**p, "pool": len(pool), "init": warmstart.init_record(init, weights_dir)})

@@ -138,7 +138,9 @@ def test_init_starts_from_the_given_weights_and_keeps_their_normalisation(data, 
     train(data, tmp_path / "src", epochs=1)
     src = torch.load(tmp_path / "src" / "best.pt", weights_only=True)
     # lr 0: training cannot move the weights, so they stay the init's (batch-norm statistics follow the data).
-    card = train(data, tmp_path / "ft", f"init={tmp_path / 'src' / 'best.pt'}", "lr=0", "weight_decay=0", epochs=1)
+    # --resume on a folder without last.pt is a fresh run: it starts from the init too
+    card = train(data, tmp_path / "ft", f"init={tmp_path / 'src' / 'best.pt'}", "lr=0", "weight_decay=0", epochs=1,
+                 resume=True)
     got = torch.load(tmp_path / "ft" / "best.pt", weights_only=True)
     want = learned(src["state_dict"])
     assert want and all(torch.equal(got["state_dict"][k], v) for k, v in want.items())

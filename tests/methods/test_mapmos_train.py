@@ -86,7 +86,8 @@ def test_init_starts_from_its_weights_and_refuses_other_widths(root, tmp_path):
     start = torch.load(first / "best.pt", weights_only=True)["state_dict"]
     # lr 0: the fine-tuned network is its init's, tensor for tensor
     res = cli.invoke(app, [*base, "--out", str(tmp_path / "tuned"), *TINY, "--param", "eval_scans=0",
-                           "--param", f"init={first / 'best.pt'}", "--param", "lr=0", "--param", "weight_decay=0"])
+                           "--param", f"init={first / 'best.pt'}", "--param", "lr=0", "--param", "weight_decay=0",
+                           "--resume"])  # --resume without last.pt: a fresh run, from the init
     assert res.exit_code == 0, res.output
     tuned = torch.load(tmp_path / "tuned" / "best.pt", weights_only=True)
     assert all(torch.equal(start[k], v) for k, v in tuned["state_dict"].items() if v.is_floating_point()
