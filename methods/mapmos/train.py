@@ -162,9 +162,10 @@ def train(config: TrainConfig) -> dict[str, Any]:
     model = build_network(p["planes"], int(p["init_dim"]))
     if init is not None:  # loaded even with --resume: Run.open restores last.pt over it when there is one
         warm_start(model, init, p)
+    init_record = warmstart.init_record(init, weights_dir)
     optimizer = torch.optim.Adam(model.parameters(), lr=float(p["lr"]), weight_decay=float(p["weight_decay"]))
     run = Run.open(config, model, optimizer, best_key="best_iou", sequences=train_seqs + val_seqs,
-                   params={**p, "pool": len(pool), "init": warmstart.init_record(init, weights_dir)})
+                   params={**p, "pool": len(pool), "init": init_record})
 
     def prepare(indices: np.ndarray, rng: np.random.Generator) -> list[tuple[np.ndarray, ...]]:
         parts = []
@@ -210,7 +211,7 @@ def train(config: TrainConfig) -> dict[str, Any]:
         "val_iou_scan": progress.best, "best_epoch": progress.best_epoch, "epochs": epochs,
         "steps": progress.global_step, "training_time_s": round(outcome.elapsed_s, 1),
         "training_time_s_all_sittings": run.history.total_elapsed_s, "harness_eval": evaluation,
-        "init": warmstart.init_record(init, weights_dir), "settings": settings,
+        "init": init_record, "settings": settings,
         "network": net_config | {"parameters": sum(t.numel() for t in model.parameters())},
         "optimisation": {"loss": "binary cross-entropy (scan and map points)", "pos_weight": p["pos_weight"],
                          "optimizer": "Adam", "lr": p["lr"], "lr_decay_per_epoch": p["lr_decay"],
