@@ -14,6 +14,8 @@ says it serves a claim (``[report] claims = [...]``) and is on a test split
 - ``generalization``: ``proposed:transfer`` (trained on another domain) against every
   ``baseline:transfer``; ``proposed:target`` (trained on this domain) for what the transfer
   keeps; a method's ``baseline:transfer`` / ``baseline:target`` pair, likewise.
+- ``successor`` (beyond the paper): ``successor`` (MapMOS, the authors' next method) against
+  ``proposed``, on the same test scans: whether the field's successor is better, paired.
 - ``receding-horizon``: ``proposed`` (the Bayes filter at the prior chosen on validation)
   against every ``baseline`` (online, newest prediction, non-overlapping windows), with
   ``proposed:paper-prior`` (the paper's p0) beside it; ``sweep`` cells for the best prior: with
@@ -93,6 +95,22 @@ def claim_state_of_the_art(ev: Evidence) -> dict[str, Any]:
     mine = ours.iloc[0]
     result, texts = _against(ev, stem, mine, rivals)
     text = (f"{_header(ev, stem)}final IoU_MOS {_iou_text(ev.scans.get(stem), mine)}; paired differences "
+            + "; ".join(texts))
+    return {"verdict": result, "numbers": text, "source": stem}
+
+
+def claim_successor(ev: Evidence) -> dict[str, Any]:
+    stem, why = _suite_for(ev, "successor")
+    if stem is None:
+        return {"verdict": "not run", "numbers": why, "source": None}
+    ok = _ok(ev.boards[stem])
+    successor, proposed = _role(ok, "successor"), _role(ok, "proposed")
+    if successor.empty or proposed.empty:
+        missing = "successor" if successor.empty else "proposed"
+        return {"verdict": "not run", "numbers": _not_run(ev.boards[stem], missing, stem), "source": stem}
+    mine = successor.iloc[0]
+    result, texts = _against(ev, stem, mine, proposed)
+    text = (f"{_header(ev, stem)}final IoU_MOS {_iou_text(ev.scans.get(stem), mine)}; paired difference "
             + "; ".join(texts))
     return {"verdict": result, "numbers": text, "source": stem}
 
@@ -213,6 +231,8 @@ CLAIMS = {
                          claim_receding_bayes),
     "real-ranking": ("(iv) beyond the paper: Table I's ranking of the shipped methods holds on real scans",
                      claim_real_ranking),
+    "successor": ("(v) beyond the paper: MapMOS, the authors' successor, segments moving objects better than 4DMOS",
+                  claim_successor),
 }
 
 

@@ -8,13 +8,17 @@ file holds is in the fingerprint, a memo folder is not an input), and the commit
 ``restored`` (the committed figures, the commit they ran at, and the current cell config) and
 ``counts.csv.gz`` (its per-scan counts), which :func:`~mos4d_bench.suites.cells.cell_row` and
 :func:`~mos4d_bench.suites.intervals.scan_counts` read as they read a run. A folder that exists is
-never touched, and a restored cell whose code changes later is stale and runs again like any other.
+not replaced, except where it is stale and the committed row is current (a revalidation since vouches
+for the current code): a restored copy is then written again, and a run folder of older code is moved to
+``RUNS/NAME/superseded/CELL`` first, so nothing computed is lost. A restored cell whose code changes
+later and that the committed table does not vouch for is stale and runs again like any other.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -122,19 +126,41 @@ def write_restored(cell: Cell, committed: Committed, figures: dict[str, Any] | N
     return folder
 
 
+def outdated(folder: Path, cell: Cell) -> bool:
+    """True when ``folder`` holds a finished result (run or restored) of other code than ``cell``'s now."""
+    try:
+        summary = json.loads((folder / "summary.json").read_text())
+    except (OSError, ValueError):
+        return False
+    ran = (summary.get("cell") or {}).get("fingerprint") or {}
+    return summary.get("status") == "ok" and ran.get("sha256") != cell.fingerprint["sha256"]
+
+
+def _supersede(folder: Path) -> None:
+    """Make room for a restored copy: an old run is kept under ``superseded/``, an old copy is dropped."""
+    if any(folder.glob("seq_*")):
+        target = folder.parent / "superseded" / folder.name
+        shutil.rmtree(target, ignore_errors=True)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        folder.rename(target)
+
+
 def restore_cells(suite: Suite, runs: str | Path, table: str | Path, scans: str | Path,
                   data: str | Path | None = None) -> list[str]:
-    """Write a restored folder in ``runs`` for every cell of ``suite`` with no folder there whose committed
-    row in ``table`` (with its counts in ``scans``) is current; returns their ids."""
+    """Write a restored folder in ``runs`` for every cell of ``suite`` whose committed row in ``table`` (with
+    its counts in ``scans``) is current and whose folder there is missing or :func:`outdated` (a result of
+    the code before a revalidation made the row current again); returns their ids."""
     if not Path(table).is_file() or not Path(scans).is_file():
         return []
     committed = Committed.read(table, scans)
     sequences = list(suite.dataset.sequences)
     restored = []
     for cell in expand_cells(suite, runs, data, resolve=False):
-        if cell.folder.exists() or not restorable(cell, committed.rows.get(cell.id), committed.counts.get(cell.id),
+        if (cell.folder.exists() and not outdated(cell.folder, cell)) or not restorable(cell, committed.rows.get(cell.id), committed.counts.get(cell.id),
                                                   sequences, committed.units.get(cell.id)):
             continue
+        if cell.folder.exists():
+            _supersede(cell.folder)
         write_restored(cell, committed)
         restored.append(cell.id)
     return restored
