@@ -156,8 +156,10 @@ def restore_cells(suite: Suite, runs: str | Path, table: str | Path, scans: str 
     sequences = list(suite.dataset.sequences)
     restored = []
     for cell in expand_cells(suite, runs, data, resolve=False):
-        if (cell.folder.exists() and not outdated(cell.folder, cell)) or not restorable(cell, committed.rows.get(cell.id), committed.counts.get(cell.id),
-                                                  sequences, committed.units.get(cell.id)):
+        if cell.folder.exists() and not outdated(cell.folder, cell):
+            continue
+        if not restorable(cell, committed.rows.get(cell.id), committed.counts.get(cell.id), sequences,
+                          committed.units.get(cell.id)):
             continue
         if cell.folder.exists():
             _supersede(cell.folder)
