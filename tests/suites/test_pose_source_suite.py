@@ -15,7 +15,7 @@ def test_pose_axis_names_cells_and_leaves_other_suites_alone(tmp_path):
     suite = load_suite(SUITES / "pose-source-v2.toml")
     cells = expand_cells(suite, tmp_path)
     sources = ("file", "odometry", "kiss-icp")
-    assert [c.id for c in cells] == [f"{m}_poses={p}" for m in ("sceneflow", "mos4d") for p in sources]
+    assert [c.id for c in cells] == [f"{m}_poses={p}" for m in ("sceneflow", "mos4d", "mapmos") for p in sources]
     assert [c.dataset.poses for c in cells[:3]] == ["file", "odometry", "kiss-icp"]
     assert suite.dataset.sequences == ["11", "12", "13", "14"] and suite.report.split == "test"
     # A suite without the key keeps its cells' configs (finished cells still resume).
