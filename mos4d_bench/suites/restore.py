@@ -27,6 +27,7 @@ import pandas as pd
 
 from mos4d_bench.results import write_json
 from mos4d_bench.suites.files import expand_cells
+from mos4d_bench.suites.identity import cell_state
 from mos4d_bench.suites.maps import RESTORED_UNITS, SCORES, UNITS_SUFFIX, read_units, same_units
 from mos4d_bench.suites.spec import Cell, Suite
 
@@ -126,16 +127,6 @@ def write_restored(cell: Cell, committed: Committed, figures: dict[str, Any] | N
     return folder
 
 
-def outdated(folder: Path, cell: Cell) -> bool:
-    """True when ``folder`` holds a finished result (run or restored) of other code than ``cell``'s now."""
-    try:
-        summary = json.loads((folder / "summary.json").read_text())
-    except (OSError, ValueError):
-        return False
-    ran = (summary.get("cell") or {}).get("fingerprint") or {}
-    return summary.get("status") == "ok" and ran.get("sha256") != cell.fingerprint["sha256"]
-
-
 def _supersede(folder: Path) -> None:
     """Make room for a restored copy: an old run is kept under ``superseded/``, an old copy is dropped."""
     if any(folder.glob("seq_*")):
@@ -148,15 +139,15 @@ def _supersede(folder: Path) -> None:
 def restore_cells(suite: Suite, runs: str | Path, table: str | Path, scans: str | Path,
                   data: str | Path | None = None) -> list[str]:
     """Write a restored folder in ``runs`` for every cell of ``suite`` whose committed row in ``table`` (with
-    its counts in ``scans``) is current and whose folder there is missing or :func:`outdated` (a result of
-    the code before a revalidation made the row current again); returns their ids."""
+    its counts in ``scans``) is current and whose folder there is missing or stale (a result, run or
+    restored, of the code before a revalidation made the row current again); returns their ids."""
     if not Path(table).is_file() or not Path(scans).is_file():
         return []
     committed = Committed.read(table, scans)
     sequences = list(suite.dataset.sequences)
     restored = []
     for cell in expand_cells(suite, runs, data, resolve=False):
-        if cell.folder.exists() and not outdated(cell.folder, cell):
+        if cell.folder.exists() and cell_state(cell)[0] != "stale":
             continue
         if not restorable(cell, committed.rows.get(cell.id), committed.counts.get(cell.id), sequences,
                           committed.units.get(cell.id)):

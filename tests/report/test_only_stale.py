@@ -95,35 +95,36 @@ def test_a_committed_row_with_other_parameters_or_scans_is_not_taken(toy):
     assert ran == ["random_p=0.1_seed=1", "random_p=0.5_seed=1"]
 
 
+def aged(folder):
+    """Make ``folder``'s result look like one of older code: another fingerprint in its summary."""
+    summary = json.loads((folder / "summary.json").read_text())
+    summary["cell"]["fingerprint"]["sha256"] = "0" * 16
+    (folder / "summary.json").write_text(json.dumps(summary))
+
+
 def test_a_restored_copy_is_refreshed_when_the_committed_row_is_current_again(toy):
     """A run folder restored before a revalidation holds the old fingerprint; the committed row vouches for
     the current code, so the copy is written again rather than shown stale (and a run folder is kept)."""
     build, out = toy
     build("runs-a")
     build("runs-b", "--only-stale")
-    copy = out.parent / "runs-b" / "toy-stale" / "random_p=0.1_seed=0" / "summary.json"
-    summary = json.loads(copy.read_text())
-    summary["cell"]["fingerprint"]["sha256"] = "0" * 16  # as restored under older code
-    copy.write_text(json.dumps(summary))
+    copy = out.parent / "runs-b" / "toy-stale" / "random_p=0.1_seed=0"
+    aged(copy)  # as restored under older code
     said, ran = build("runs-b", "--only-stale", "--cells", "oracle", extra='[[methods]]\nname = "oracle"')
     assert ran == ["oracle"]
     table = pd.read_csv(out / "toy-stale.csv")
     assert set(table["status"]) == {"ok"} and len(table) == 5
-    assert json.loads(copy.read_text())["cell"]["fingerprint"]["sha256"] != "0" * 16
+    assert json.loads((copy / "summary.json").read_text())["cell"]["fingerprint"]["sha256"] != "0" * 16
     # A run folder of older code that the committed row vouches for is moved aside, not lost, and restored.
     ran_dir = out.parent / "runs-a" / "toy-stale" / "random_p=0.5_seed=0"
-    summary = json.loads((ran_dir / "summary.json").read_text())
-    summary["cell"]["fingerprint"]["sha256"] = "0" * 16
-    (ran_dir / "summary.json").write_text(json.dumps(summary))
+    aged(ran_dir)
     _, ran = build("runs-a", "--only-stale", "--cells", "oracle", extra='[[methods]]\nname = "oracle"')
     table = pd.read_csv(out / "toy-stale.csv")
     assert ran == [] and set(table["status"]) == {"ok"}
     kept = out.parent / "runs-a" / "toy-stale" / "superseded" / "random_p=0.5_seed=0"
     assert (kept / "seq_00" / "per_scan.csv").is_file() and (ran_dir / "counts.csv.gz").is_file()
     # Where the committed row does not vouch for the current code either, the stale run stands, shown stale.
-    summary = json.loads((ran_dir.with_name("random_p=0.1_seed=1") / "summary.json").read_text())
-    summary["cell"]["fingerprint"]["sha256"] = "0" * 16
-    (ran_dir.with_name("random_p=0.1_seed=1") / "summary.json").write_text(json.dumps(summary))
+    aged(ran_dir.with_name("random_p=0.1_seed=1"))
     table.loc[table["cell"] == "random_p=0.1_seed=1", "ran_fingerprint"] = "0" * 16
     table.to_csv(out / "toy-stale.csv", index=False)
     build("runs-a", "--only-stale", "--cells", "oracle", extra='[[methods]]\nname = "oracle"')
