@@ -84,35 +84,29 @@ def _header(ev: Evidence, stem: str) -> str:
     return f"on {scans.n_scans} test scans; " if scans is not None and scans.n_scans else ""
 
 
-def claim_state_of_the_art(ev: Evidence) -> dict[str, Any]:
-    stem, why = _suite_for(ev, "state-of-the-art")
+def _role_against(ev: Evidence, claim: str, mine_role: str, rival_role: str, lead: str) -> dict[str, Any]:
+    """``claim``'s verdict: the ``mine_role`` row of the suite serving it against every ``rival_role`` row
+    (oracles left out), paired."""
+    stem, why = _suite_for(ev, claim)
     if stem is None:
         return {"verdict": "not run", "numbers": why, "source": None}
     ok = _ok(ev.boards[stem])
-    ours, rivals = _role(ok, "proposed"), _rivals(ok, "baseline")
+    ours, rivals = _role(ok, mine_role), _rivals(ok, rival_role)
     if ours.empty or rivals.empty:
-        return {"verdict": "not run", "numbers": _not_run(ev.boards[stem], "proposed", stem), "source": stem}
+        missing = mine_role if ours.empty else rival_role
+        return {"verdict": "not run", "numbers": _not_run(ev.boards[stem], missing, stem), "source": stem}
     mine = ours.iloc[0]
     result, texts = _against(ev, stem, mine, rivals)
-    text = (f"{_header(ev, stem)}final IoU_MOS {_iou_text(ev.scans.get(stem), mine)}; paired differences "
-            + "; ".join(texts))
+    text = f"{_header(ev, stem)}final IoU_MOS {_iou_text(ev.scans.get(stem), mine)}; {lead} " + "; ".join(texts)
     return {"verdict": result, "numbers": text, "source": stem}
+
+
+def claim_state_of_the_art(ev: Evidence) -> dict[str, Any]:
+    return _role_against(ev, "state-of-the-art", "proposed", "baseline", "paired differences")
 
 
 def claim_successor(ev: Evidence) -> dict[str, Any]:
-    stem, why = _suite_for(ev, "successor")
-    if stem is None:
-        return {"verdict": "not run", "numbers": why, "source": None}
-    ok = _ok(ev.boards[stem])
-    successor, proposed = _role(ok, "successor"), _role(ok, "proposed")
-    if successor.empty or proposed.empty:
-        missing = "successor" if successor.empty else "proposed"
-        return {"verdict": "not run", "numbers": _not_run(ev.boards[stem], missing, stem), "source": stem}
-    mine = successor.iloc[0]
-    result, texts = _against(ev, stem, mine, proposed)
-    text = (f"{_header(ev, stem)}final IoU_MOS {_iou_text(ev.scans.get(stem), mine)}; paired difference "
-            + "; ".join(texts))
-    return {"verdict": result, "numbers": text, "source": stem}
+    return _role_against(ev, "successor", "successor", "proposed", "paired difference")
 
 
 def claim_generalization(ev: Evidence) -> dict[str, Any]:
