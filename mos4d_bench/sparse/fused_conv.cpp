@@ -1,50 +1,15 @@
 // gather_mm: out[o] = sum_k src[table[o, k']] @ w[k], k ascending, k' = reverse ? K-1-k : k
 // (the forward, and the input gradient over the transposed table with W^T). Each output row is
 // accumulated in registers or a private buffer and written once: no atomics, and the result
-// does not depend on the thread count. Thin layers compute every slot (gather_mm_dense); the
-// others list a block's present pairs per offset first, so that W[k] stays in cache for the
-// block (gather_mm).
+// does not depend on the thread count. Thin layers compute every slot of the table
+// (gather_mm_dense); the others go over the table's pair lists (see fused_conv.h), offset by
+// offset within a block of rows, so that W[k] stays in cache for the block (gather_mm).
+//
+// list_count, list_fill: the pair lists of a table.
 
 #include "fused_conv.h"
 
 namespace mos4d {
-
-// acc[rows[r]] += src[r] @ wk for r < n, R rows at a time (the lists are padded to a multiple
-// of R); wk is ci x co with co = NV vectors.
-template <typename T, int NV>
-void rows_times_w(const T* const* src, const int32_t* rows, int n, const T* wk, int ci, T* acc) {
-  using V = typename Vec<T>::type;
-  constexpr int L = Vec<T>::lanes, CO = NV * L, R = at_once(NV);
-  for (int p = 0; p < n; p += R) {
-    V a[R][NV];
-    for (int r = 0; r < R; ++r)
-      for (int v = 0; v < NV; ++v) a[r][v] = load(acc + int64_t(rows[p + r]) * CO + v * L);
-    for (int c = 0; c < ci; ++c) {
-      V w[NV];
-      for (int v = 0; v < NV; ++v) w[v] = load(wk + int64_t(c) * CO + v * L);
-      for (int r = 0; r < R; ++r) {
-        const T xv = src[p + r][c];
-        for (int v = 0; v < NV; ++v) a[r][v] += xv * w[v];
-      }
-    }
-    for (int r = 0; r < R; ++r)
-      for (int v = 0; v < NV; ++v) store(acc + int64_t(rows[p + r]) * CO + v * L, a[r][v]);
-  }
-}
-
-// Any other width: plain loops the compiler vectorises as it can.
-template <typename T>
-void rows_times_w_any(const T* const* src, const int32_t* rows, int n, const T* wk, int ci, int co, T* acc) {
-  for (int p = 0; p < n; ++p) {
-    T* a = acc + int64_t(rows[p]) * co;
-    for (int c = 0; c < ci; ++c) {
-      const T xv = src[p][c];
-      const T* wr = wk + int64_t(c) * co;
-#pragma omp simd
-      for (int j = 0; j < co; ++j) a[j] += xv * wr[j];
-    }
-  }
-}
 
 // Thin layers (few channels): R rows at a time straight into registers, every slot of the
 // table computed, an absent input read as a row of zeros. Wasted multiply-adds on the absent
@@ -85,56 +50,24 @@ void gather_mm_dense(const T* src, int64_t n_src, int ci, const T* w, const int3
 
 // NV > 0: co = NV vectors; NV == 0: any co.
 template <typename T, int NV>
-void gather_mm(const T* src, int64_t n_src, int ci, const T* w, int co, const int32_t* table,
-               int64_t n_out, int K, bool reverse, T* out, int threads) {
-  if constexpr (NV > 0) {
-    if (ci * NV <= DENSE_LIMIT) return gather_mm_dense<T, NV>(src, n_src, ci, w, table, n_out, K, reverse, out, threads);
-  }
-  constexpr int R = NV > 0 ? at_once(NV) : 1;
-  constexpr int64_t LIST = BLOCK + R;
+void gather_mm(const T* src, int ci, const T* w, int co, const Lists& lists, int64_t n_out, bool reverse, T* out,
+               int threads) {
+  const int K = lists.K;
   const int64_t blocks = (n_out + BLOCK - 1) / BLOCK;
 #pragma omp parallel num_threads(threads)
   {
-    std::vector<T> acc((BLOCK + 1) * co), zeros(ci, T(0));  // row BLOCK: where padding rows go
-    std::vector<int32_t> rows(KGROUP * LIST);
-    std::vector<const T*> from(KGROUP * LIST);
-    int cnt[KGROUP];
+    std::vector<T> acc((BLOCK + 1) * co);  // row BLOCK: where padding rows go
 #pragma omp for schedule(dynamic, 4)
     for (int64_t b = 0; b < blocks; ++b) {
       const int64_t o0 = b * BLOCK, nb = std::min(BLOCK, n_out - o0);
       std::fill(acc.begin(), acc.begin() + nb * co, T(0));
-      for (int k0 = 0; k0 < K; k0 += KGROUP) {
-        const int kn = std::min(KGROUP, K - k0);
-        // the block's pairs of KGROUP offsets, listed per offset in one pass over its table rows
-        // (branch-free: a third to a half of the slots are present)
-        for (int kk = 0; kk < kn; ++kk) cnt[kk] = 0;
-        for (int64_t r = 0; r < nb; ++r) {
-          const int32_t* trow = table + (o0 + r) * K;
-          for (int kk = 0; kk < kn; ++kk) {
-            const uint32_t i = uint32_t(trow[reverse ? K - 1 - k0 - kk : k0 + kk]);
-            const bool present = i < uint64_t(n_src);
-            const int64_t at = kk * LIST + cnt[kk];
-            rows[at] = int32_t(r);
-            from[at] = pick(present, src + int64_t(i) * ci, src);
-            cnt[kk] += present;
-          }
-        }
-        for (int kk = 0; kk < kn; ++kk) {
-          int n = cnt[kk];
-          if (n == 0) continue;
-          int32_t* rk = rows.data() + kk * LIST;
-          const T** fk = from.data() + kk * LIST;
-          const T* wk = w + int64_t(k0 + kk) * ci * co;
-          if constexpr (NV > 0) {
-            for (; n % R; ++n) {
-              rk[n] = int32_t(BLOCK);
-              fk[n] = zeros.data();
-            }
-            rows_times_w<T, NV>(fk, rk, n, wk, ci, acc.data());
-          } else {
-            rows_times_w_any<T>(fk, rk, n, wk, ci, co, acc.data());
-          }
-        }
+      for (int k = 0; k < K; ++k) {
+        const int col = reverse ? K - 1 - k : k;
+        const int n = lists.count(b, col);
+        if (n == 0) continue;
+        const int64_t at = lists.begin(b, col);
+        rows_times_w<T, NV>(Rows<T, int32_t>{src, lists.idx + at, ci}, lists.row + at, n, w + int64_t(k) * ci * co,
+                            ci, co, acc.data());
       }
       std::memcpy(out + o0 * co, acc.data(), sizeof(T) * nb * co);
     }
@@ -142,27 +75,119 @@ void gather_mm(const T* src, int64_t n_src, int ci, const T* w, int co, const in
 }
 
 template <typename T>
-void gather_mm_any(const T* src, int64_t n_src, int ci, const T* w, int co, const int32_t* table,
-                   int64_t n_out, int K, int reverse, T* out, int threads) {
-  MOS4D_WIDTHS(gather_mm, src, n_src, ci, w, co, table, n_out, K, reverse != 0, out, threads)
+void gather_dense_any(const T* src, int64_t n_src, int ci, const T* w, int co, const int32_t* table, int64_t n_out,
+                      int K, int reverse, T* out, int threads) {
+  switch (co / Vec<T>::lanes) {  // the widths gather_dense() admits
+    case 1: return gather_mm_dense<T, 1>(src, n_src, ci, w, table, n_out, K, reverse != 0, out, threads);
+    case 2: return gather_mm_dense<T, 2>(src, n_src, ci, w, table, n_out, K, reverse != 0, out, threads);
+    case 3: return gather_mm_dense<T, 3>(src, n_src, ci, w, table, n_out, K, reverse != 0, out, threads);
+    case 4: return gather_mm_dense<T, 4>(src, n_src, ci, w, table, n_out, K, reverse != 0, out, threads);
+    case 6: return gather_mm_dense<T, 6>(src, n_src, ci, w, table, n_out, K, reverse != 0, out, threads);
+    case 8: return gather_mm_dense<T, 8>(src, n_src, ci, w, table, n_out, K, reverse != 0, out, threads);
+  }
+}
+
+template <typename T>
+void gather_lists_any(const T* src, int ci, const T* w, int co, const int64_t* start, const int32_t* idx,
+                      const uint8_t* row, int64_t n_out, int K, int reverse, T* out, int threads) {
+  const Lists lists{start, idx, row, K};
+  MOS4D_WIDTHS(gather_mm, src, ci, w, co, lists, n_out, reverse != 0, out, threads)
+}
+
+// start[b*K + c + 1] = the present slots of column c in block b; then start = their prefix sums
+// (start[0] = 0). Returns the total.
+int64_t list_count(const int32_t* table, int64_t n_rows, int K, int64_t n_src, int64_t* start, int threads) {
+  const int64_t blocks = (n_rows + BLOCK - 1) / BLOCK;
+#pragma omp parallel for num_threads(threads) schedule(dynamic, 16)
+  for (int64_t b = 0; b < blocks; ++b) {
+    std::vector<int64_t> cnt(K, 0);
+    const int64_t r1 = std::min(n_rows, (b + 1) * BLOCK);
+    for (int64_t r = b * BLOCK; r < r1; ++r) {
+      const int32_t* trow = table + r * K;
+      for (int c = 0; c < K; ++c) cnt[c] += uint32_t(trow[c]) < uint64_t(n_src);
+    }
+    std::copy(cnt.begin(), cnt.end(), start + b * K + 1);
+  }
+  start[0] = 0;
+  for (int64_t e = 1; e <= blocks * K; ++e) start[e] += start[e - 1];
+  return start[blocks * K];
+}
+
+// The lists themselves (idx, row: start[blocks*K] entries each): a block's slots listed per
+// column into a private buffer (branch-free, an absent slot overwritten by the next), then copied.
+void list_fill(const int32_t* table, int64_t n_rows, int K, int64_t n_src, const int64_t* start, int32_t* idx,
+               uint8_t* row, int threads) {
+  const int64_t blocks = (n_rows + BLOCK - 1) / BLOCK;
+#pragma omp parallel num_threads(threads)
+  {
+    std::vector<int32_t> bidx(int64_t(K) * BLOCK);
+    std::vector<uint8_t> brow(int64_t(K) * BLOCK);
+    std::vector<int> cnt(K);
+#pragma omp for schedule(dynamic, 16)
+    for (int64_t b = 0; b < blocks; ++b) {
+      const int64_t r0 = b * BLOCK, nb = std::min(BLOCK, n_rows - r0);
+      std::fill(cnt.begin(), cnt.end(), 0);
+      for (int64_t r = 0; r < nb; ++r) {
+        const int32_t* trow = table + (r0 + r) * K;
+        for (int c = 0; c < K; ++c) {
+          const int32_t i = trow[c];
+          const int64_t at = int64_t(c) * BLOCK + cnt[c];
+          bidx[at] = i;
+          brow[at] = uint8_t(r);
+          cnt[c] += uint32_t(i) < uint64_t(n_src);
+        }
+      }
+      for (int c = 0; c < K; ++c) {
+        const int64_t at = start[b * K + c];
+        std::memcpy(idx + at, bidx.data() + int64_t(c) * BLOCK, sizeof(int32_t) * cnt[c]);
+        std::memcpy(row + at, brow.data() + int64_t(c) * BLOCK, cnt[c]);
+      }
+    }
+  }
 }
 
 }  // namespace mos4d
 
-using mos4d::gather_mm_any;
+using mos4d::gather_dense_any;
+using mos4d::gather_lists_any;
 
 extern "C" {
 
-int mos4d_fused_abi() { return 1; }
+int mos4d_fused_abi() { return 2; }
 
-void mos4d_gather_mm_f32(const float* src, int64_t n_src, int ci, const float* w, int co, const int32_t* table,
-                         int64_t n_out, int K, int reverse, float* out, int threads) {
-  gather_mm_any<float>(src, n_src, ci, w, co, table, n_out, K, reverse, out, threads);
+int64_t mos4d_list_block() { return mos4d::BLOCK; }
+
+int mos4d_gather_is_dense_f32(int ci, int co) { return mos4d::gather_dense<float>(ci, co); }
+int mos4d_gather_is_dense_f64(int ci, int co) { return mos4d::gather_dense<double>(ci, co); }
+
+void mos4d_gather_dense_f32(const float* src, int64_t n_src, int ci, const float* w, int co, const int32_t* table,
+                            int64_t n_out, int K, int reverse, float* out, int threads) {
+  gather_dense_any<float>(src, n_src, ci, w, co, table, n_out, K, reverse, out, threads);
 }
 
-void mos4d_gather_mm_f64(const double* src, int64_t n_src, int ci, const double* w, int co, const int32_t* table,
-                         int64_t n_out, int K, int reverse, double* out, int threads) {
-  gather_mm_any<double>(src, n_src, ci, w, co, table, n_out, K, reverse, out, threads);
+void mos4d_gather_dense_f64(const double* src, int64_t n_src, int ci, const double* w, int co, const int32_t* table,
+                            int64_t n_out, int K, int reverse, double* out, int threads) {
+  gather_dense_any<double>(src, n_src, ci, w, co, table, n_out, K, reverse, out, threads);
+}
+
+void mos4d_gather_lists_f32(const float* src, int ci, const float* w, int co, const int64_t* start, const int32_t* idx,
+                            const uint8_t* row, int64_t n_out, int K, int reverse, float* out, int threads) {
+  gather_lists_any<float>(src, ci, w, co, start, idx, row, n_out, K, reverse, out, threads);
+}
+
+void mos4d_gather_lists_f64(const double* src, int ci, const double* w, int co, const int64_t* start,
+                            const int32_t* idx, const uint8_t* row, int64_t n_out, int K, int reverse, double* out,
+                            int threads) {
+  gather_lists_any<double>(src, ci, w, co, start, idx, row, n_out, K, reverse, out, threads);
+}
+
+int64_t mos4d_list_count(const int32_t* table, int64_t n_rows, int K, int64_t n_src, int64_t* start, int threads) {
+  return mos4d::list_count(table, n_rows, K, n_src, start, threads);
+}
+
+void mos4d_list_fill(const int32_t* table, int64_t n_rows, int K, int64_t n_src, const int64_t* start, int32_t* idx,
+                     uint8_t* row, int threads) {
+  mos4d::list_fill(table, n_rows, K, n_src, start, idx, row, threads);
 }
 
 }  // extern "C"

@@ -3,6 +3,13 @@
 //
 // Every array is row-major and contiguous; a table is (n_rows, K) int32 whose value n_src
 // (or anything >= n_src) means "no source row at this offset".
+//
+// Pair lists (list_count and list_fill in fused_conv.cpp build them, fused_conv.py caches them
+// on the kernel map): a table's present slots per block of BLOCK rows and per column, rows
+// ascending. Column c of block b is entries [start[b*K + c], start[b*K + c + 1]) of idx (the
+// source row, the table's value) and row (the row within the block). Listed once per map, they
+// serve its forward and backward on every layer that shares it, and are read in a third of the
+// table's bytes.
 
 #pragma once
 
@@ -15,12 +22,12 @@
 
 namespace mos4d {
 
-constexpr int64_t BLOCK = 128;        // output rows per task of gather_mm
+constexpr int64_t BLOCK = 128;        // rows per block of a pair list (row fits a uint8_t)
 constexpr int64_t WBLOCK = 256;       // output rows per panel of weight_grad
-constexpr int64_t CHUNK_ROWS = 2048;  // output rows per partial dw (at most MAX_CHUNKS)
+constexpr int64_t CHUNK_ROWS = 2048;  // rows per partial dw (at most MAX_CHUNKS)
 constexpr int64_t MAX_CHUNKS = 16;
-constexpr int DENSE_LIMIT = 8;        // input channels x output vectors up to which gather_mm goes dense
-constexpr int KGROUP = 16;            // offsets whose pairs are listed in one pass over a block's table
+constexpr int DENSE_LIMIT = 1;        // input channels x output vectors up to which gather_mm may go dense
+constexpr int KGROUP = 16;            // offsets whose pairs weight_grad lists in one pass over a panel
 constexpr int VBYTES = 32;            // one AVX register; two SSE ones where there is no AVX
 
 template <typename T>
@@ -46,9 +53,96 @@ inline const T* pick(bool yes, const T* a, const T* b) {
   return reinterpret_cast<const T*>((reinterpret_cast<uintptr_t>(a) & mask) | (reinterpret_cast<uintptr_t>(b) & ~mask));
 }
 
+// Asks for a table row ahead of its use, where a table is read in an order the hardware
+// prefetcher does not follow (a panel's column groups, or many rows' columns at once); the
+// table of a full-resolution layer (~120 MB) comes from memory.
+inline void prefetch_row(const int32_t* row, int K) {
+  for (int j = 0; j < K; j += 16) __builtin_prefetch(row + j);
+  __builtin_prefetch(row + K - 1);
+}
+
 // Rows (of the output) or channels (of dw) accumulated at once: R * NV accumulators plus
 // NV for a row of W within the 16 vector registers.
 constexpr int at_once(int nv) { return nv <= 1 ? 8 : nv == 2 ? 4 : nv == 3 ? 3 : nv <= 5 ? 2 : 1; }
+
+// Row p of a list of rows: base + idx[p] * stride (a gathered row, or a row of the current
+// block). Lists hold small indices, not pointers: fewer bytes to write and read.
+template <typename T, typename I>
+struct Rows {
+  const T* base;
+  const I* idx;
+  int64_t stride;
+  const T* operator[](int p) const { return base + int64_t(idx[p]) * stride; }
+};
+
+// acc[rows[p..p+R)] += src[p..p+R) @ wk in registers; wk is ci x co, co = NV vectors.
+template <typename T, int NV, int R>
+__attribute__((always_inline)) inline void rows_group(const Rows<T, int32_t>& src, const uint8_t* rows, int p,
+                                                      const T* wk, int ci, T* acc) {
+  using V = typename Vec<T>::type;
+  constexpr int L = Vec<T>::lanes, CO = NV * L;
+  V a[R][NV];
+  const T* s[R];
+  for (int r = 0; r < R; ++r) {
+    s[r] = src[p + r];
+    for (int v = 0; v < NV; ++v) a[r][v] = load(acc + int64_t(rows[p + r]) * CO + v * L);
+  }
+  for (int c = 0; c < ci; ++c) {
+    V w[NV];
+    for (int v = 0; v < NV; ++v) w[v] = load(wk + int64_t(c) * CO + v * L);
+    for (int r = 0; r < R; ++r) {
+      const T xv = s[r][c];
+      for (int v = 0; v < NV; ++v) a[r][v] += xv * w[v];
+    }
+  }
+  for (int r = 0; r < R; ++r)
+    for (int v = 0; v < NV; ++v) store(acc + int64_t(rows[p + r]) * CO + v * L, a[r][v]);
+}
+
+// acc[rows[p]] += src[p] @ wk for p < n (wk: ci x co), one offset's pairs of a block; acc has
+// a spare row BLOCK. NV > 0: co = NV vectors, at_once(NV) rows at a time; the tail is padded
+// to a full group with src's row 0 into the spare row, since one row alone is a chain of
+// multiply-adds that GCC may split into a multiply and an add on some CPUs (avoid_fma_chains),
+// and every row must be summed the same way, on any path. NV == 0: any co, plain loops the
+// compiler vectorises as it can. Shared by the forward and the input gradient.
+template <typename T, int NV>
+void rows_times_w(const Rows<T, int32_t>& src, const uint8_t* rows, int n, const T* wk, int ci, int co, T* acc) {
+  if constexpr (NV == 0) {
+    for (int p = 0; p < n; ++p) {
+      T* a = acc + int64_t(rows[p]) * co;
+      const T* s = src[p];
+      for (int c = 0; c < ci; ++c) {
+        const T xv = s[c];
+        const T* wr = wk + int64_t(c) * co;
+#pragma omp simd
+        for (int j = 0; j < co; ++j) a[j] += xv * wr[j];
+      }
+    }
+  } else {
+    constexpr int R = at_once(NV);
+    int p = 0;
+    for (; p + R <= n; p += R) rows_group<T, NV, R>(src, rows, p, wk, ci, acc);
+    if (p < n) {
+      int32_t idx[R];
+      uint8_t row[R];
+      for (int r = 0; r < R; ++r) {
+        idx[r] = p + r < n ? src.idx[p + r] : 0;
+        row[r] = p + r < n ? rows[p + r] : uint8_t(BLOCK);
+      }
+      rows_group<T, NV, R>(Rows<T, int32_t>{src.base, idx, src.stride}, row, 0, wk, ci, acc);
+    }
+  }
+}
+
+// The pairs of block b at column c of a table's pair lists.
+struct Lists {
+  const int64_t* start;
+  const int32_t* idx;
+  const uint8_t* row;
+  int K;
+  int64_t begin(int64_t b, int c) const { return start[b * K + c]; }
+  int count(int64_t b, int c) const { return int(start[b * K + c + 1] - start[b * K + c]); }
+};
 
 // Widths compiled as whole vectors (8-96 float channels); any other goes the generic way.
 #define MOS4D_WIDTHS(F, ...)                                   \
@@ -62,5 +156,15 @@ constexpr int at_once(int nv) { return nv <= 1 ? 8 : nv == 2 ? 4 : nv == 3 ? 3 :
     case 12: F<T, 12>(__VA_ARGS__); break;                     \
     default: F<T, 0>(__VA_ARGS__); break;                      \
   }
+
+// gather_mm may compute every slot of the table instead of listing its pairs (fused_conv.py:
+// where the map has no pair lists yet): the one-channel first layer, whose 125-offset map no
+// other layer shares. Listing costs ~2 ns a slot, once per map; thin layers with 8 channels or
+// more already gain on the one pass over the pairs that follows.
+template <typename T>
+inline bool gather_dense(int ci, int co) {
+  const int nv = co % Vec<T>::lanes ? 0 : co / Vec<T>::lanes;
+  return (nv == 1 || nv == 2 || nv == 3 || nv == 4 || nv == 6 || nv == 8 || nv == 12) && ci * nv <= DENSE_LIMIT;
+}
 
 }  // namespace mos4d

@@ -1,22 +1,28 @@
 """The fused path of a sparse convolution on a CPU: one compiled pass per layer.
 
-For every output row the kernel (``fused_conv.cpp`` beside this file) reads the row's
-neighbourhood from the map's table, multiplies each present input row by ``W[k]`` and
-accumulates into a private buffer, offsets in ascending order, then writes the row once:
-no projection buffer over absent slots (the projection path's cost), no per-offset
-gather and scatter through memory (the pair path's), no atomics. Rows are taken 64 at a
-time, offset by offset, so that ``W[k]`` stays in cache for the block; the inner
-row-times-matrix is compiled per output width (8-96 channels) so that its accumulators
-live in vector registers. A block's present pairs are listed per offset in one pass over
-its table rows; thin layers (up to 8 input channels into one vector of 8 outputs) instead
-compute every slot, an absent input read as zeros, which costs less than listing them.
-Backward (``fused_grad.cpp`` for the weight gradient): the input gradient is the same kernel
-over the transposed table with ``W[k]^T`` (a symmetric map's own table read with the offsets
-reversed, so nothing is built); the weight gradient sums ``x_i^T g_o`` per offset over
-listed panels of pairs, a partial sum per chunk of output rows and the chunks added in a
-fixed order. No result depends on the thread count. Summation per output row is offset by
-offset, ascending, as in the projection path's gather, so results differ from the
-pure-torch paths only by the order within each product (last bits of float32).
+For every output row the kernel (``fused_conv.cpp`` beside this file) multiplies each
+present input row of its neighbourhood by ``W[k]`` and accumulates into a private buffer,
+offsets in ascending order, then writes the row once: no projection buffer over absent
+slots (the projection path's cost), no per-offset gather and scatter through memory (the
+pair path's), no atomics. Rows are taken 128 at a time, offset by offset, so that ``W[k]``
+stays in cache for the block; the inner row-times-matrix is compiled per output width
+(8-96 channels) so that its accumulators live in vector registers. The pairs come from the
+map's pair lists (:func:`pair_lists`: per block of 128 rows and per offset, the present
+slots of the table), listed once per map and cached on it, so that every layer sharing the
+map, forward and backward, reads 5 bytes per pair instead of the whole table and lists
+nothing. The one-channel first layer, whose 125-offset map no other layer shares, computes
+every slot of its table instead (an absent input read as zeros; the same sums), which costs
+less than listing it once.
+
+Backward (``fused_grad.cpp``): both gradients in one pass over the input rows, from the pair
+lists seen from the input side (a symmetric map's own, offsets reversed; else the transposed
+map's): each gathered ``g_o`` feeds the input gradient ``g_o W[k]^T`` and the weight gradient
+``x_i^T g_o`` while it is in cache. The weight gradient is a partial sum per chunk of rows,
+the chunks added in a fixed order. A layer whose input needs no gradient (the first) computes
+the weight gradient alone, over its table. No result depends on the thread count. Summation
+per output row is offset by offset, ascending, as in the projection path's gather, so results
+differ from the pure-torch paths only by the order within each product (last bits of
+float32).
 
 Why ctypes and not ``torch.utils.cpp_extension``: the kernel needs raw pointers only, so it
 is plain C++ with a C ABI and OpenMP; without torch's headers it compiles in seconds
@@ -56,16 +62,23 @@ from .kernel_map import KernelMap
 
 SOURCES = tuple(Path(__file__).with_name(name) for name in ("fused_conv.h", "fused_conv.cpp", "fused_grad.cpp"))
 # sources_sha256() of the files above (see the module doc)
-SOURCE_SHA256 = "ab386ef2c2baa509ef9bf738fb2d750486799115cf0a82084e6596b62560620e"
+SOURCE_SHA256 = "1c0e63d096bced82465b20bb6b8d0d4974234248d20a691cbfddd3083c19e81b"
 FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-std=c++17")
 ENV = "MOS4D_SPARSE_FUSED"
-ABI = 1  # mos4d_fused_abi() of a library this module can call
+ABI = 2  # mos4d_fused_abi() of a library this module can call
 
-_ARGS = {
-    "gather_mm": [ctypes.c_void_p, ctypes.c_int64, ctypes.c_int, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p,
-                  ctypes.c_int64, ctypes.c_int, ctypes.c_int, ctypes.c_void_p, ctypes.c_int],
-    "weight_grad": [ctypes.c_void_p, ctypes.c_int64, ctypes.c_int, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p,
-                    ctypes.c_int64, ctypes.c_int, ctypes.c_void_p, ctypes.c_int],
+_P, _I64, _INT = ctypes.c_void_p, ctypes.c_int64, ctypes.c_int
+_ARGS = {  # per dtype (a _f32 and a _f64 function each)
+    "gather_is_dense": ([_INT, _INT], _INT),
+    "gather_dense": ([_P, _I64, _INT, _P, _INT, _P, _I64, _INT, _INT, _P, _INT], None),
+    "gather_lists": ([_P, _INT, _P, _INT, _P, _P, _P, _I64, _INT, _INT, _P, _INT], None),
+    "weight_grad": ([_P, _I64, _INT, _P, _INT, _P, _I64, _INT, _P, _INT], None),
+    "conv_backward": ([_P, _I64, _INT, _P, _INT, _P, _P, _P, _P, _INT, _INT, _P, _P, _INT], None),
+}
+_LIST_ARGS = {  # dtype-free
+    "list_block": ([], _I64),
+    "list_count": ([_P, _I64, _INT, _I64, _P, _INT], _I64),
+    "list_fill": ([_P, _I64, _INT, _I64, _P, _P, _P, _INT], None),
 }
 _SUFFIX = {torch.float32: "f32", torch.float64: "f64"}
 _state: dict = {}  # "lib": the loaded library, or None once it could not be had
@@ -157,10 +170,10 @@ def _load(path: Path) -> ctypes.CDLL:
     lib = ctypes.CDLL(str(path))
     if lib.mos4d_fused_abi() != ABI:
         raise RuntimeError(f"{path} has another ABI")
-    for kind, args in _ARGS.items():
-        for suffix in _SUFFIX.values():
-            fn = getattr(lib, f"mos4d_{kind}_{suffix}")
-            fn.argtypes, fn.restype = args, None
+    names = [(f"mos4d_{kind}_{suffix}", sig) for kind, sig in _ARGS.items() for suffix in _SUFFIX.values()]
+    for name, (args, result) in names + [(f"mos4d_{kind}", sig) for kind, sig in _LIST_ARGS.items()]:
+        fn = getattr(lib, name)
+        fn.argtypes, fn.restype = args, result
     return lib
 
 
@@ -168,16 +181,40 @@ def _table(table: torch.Tensor) -> torch.Tensor:
     return table if table.dtype == torch.int32 and table.is_contiguous() else table.int().contiguous()
 
 
-def _gather_mm(src: torch.Tensor, weight: torch.Tensor, table: torch.Tensor, n_out: int,
-               reverse: bool) -> torch.Tensor:
-    """``out[o] = sum_k src[table[o, k']] @ weight[k]`` (``k' = K-1-k`` when ``reverse``)."""
+def pair_lists(kmap: KernelMap) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``(start, idx, row)``: the present slots of ``kmap.table`` per block of rows and per column
+    (the layout is in ``fused_conv.h``), listed on first use and cached on the map, so that the
+    forward and backward of every layer sharing it read them instead of the table."""
+    if kmap.fused_lists is None:
+        lib, threads = library(), torch.get_num_threads()
+        table = _table(kmap.table)
+        blocks = -(-kmap.n_out // lib.mos4d_list_block())
+        start = torch.empty(blocks * kmap.volume + 1, dtype=torch.int64)
+        total = lib.mos4d_list_count(table.data_ptr(), kmap.n_out, kmap.volume, kmap.n_in, start.data_ptr(), threads)
+        idx, row = torch.empty(total, dtype=torch.int32), torch.empty(total, dtype=torch.uint8)
+        lib.mos4d_list_fill(table.data_ptr(), kmap.n_out, kmap.volume, kmap.n_in, start.data_ptr(), idx.data_ptr(),
+                            row.data_ptr(), threads)
+        kmap.fused_lists = (start, idx, row)
+    return kmap.fused_lists
+
+
+def _gather_mm(src: torch.Tensor, weight: torch.Tensor, kmap: KernelMap, reverse: bool) -> torch.Tensor:
+    """``out[o] = sum_k src[table[o, k']] @ weight[k]`` over ``kmap``'s table (``k' = K-1-k`` when ``reverse``)."""
     n_src, c_in = src.shape
     volume, _, c_out = weight.shape
-    out = src.new_empty((n_out, c_out))
-    table = _table(table)
-    fn = getattr(library(), f"mos4d_gather_mm_{_SUFFIX[src.dtype]}")
-    fn(src.data_ptr(), n_src, c_in, weight.data_ptr(), c_out, table.data_ptr(), n_out, volume, int(reverse),
-       out.data_ptr(), torch.get_num_threads())
+    out = src.new_empty((kmap.n_out, c_out))
+    lib, suffix, threads = library(), _SUFFIX[src.dtype], torch.get_num_threads()
+    # thin, and no layer has listed this map yet: every slot of the table (the same sums)
+    if kmap.fused_lists is None and getattr(lib, f"mos4d_gather_is_dense_{suffix}")(c_in, c_out):
+        table = _table(kmap.table)
+        getattr(lib, f"mos4d_gather_dense_{suffix}")(src.data_ptr(), n_src, c_in, weight.data_ptr(), c_out,
+                                                    table.data_ptr(), kmap.n_out, volume, int(reverse),
+                                                    out.data_ptr(), threads)
+    else:
+        start, idx, row = pair_lists(kmap)
+        getattr(lib, f"mos4d_gather_lists_{suffix}")(src.data_ptr(), c_in, weight.data_ptr(), c_out, start.data_ptr(),
+                                                    idx.data_ptr(), row.data_ptr(), kmap.n_out, volume, int(reverse),
+                                                    out.data_ptr(), threads)
     return out
 
 
@@ -192,27 +229,37 @@ def forward(features: torch.Tensor, weight: torch.Tensor, kmap: KernelMap) -> to
     Returns:
         ``(kmap.n_out, C_out)`` (a new tensor).
     """
-    return _gather_mm(features.contiguous(), weight.contiguous(), kmap.table, kmap.n_out, False)
+    return _gather_mm(features.contiguous(), weight.contiguous(), kmap, False)
 
 
 def backward(features: torch.Tensor, weight: torch.Tensor, grad_out: torch.Tensor, kmap: KernelMap,
              need_input: bool, need_weight: bool) -> tuple[torch.Tensor | None, torch.Tensor | None]:
-    """Input and weight gradients, each in one pass (see the module doc).
+    """Input and weight gradients (see the module doc): both in one pass over the input rows, or the
+    one that is needed.
 
     Returns:
         ``(grad_features or None, grad_weight or None)``.
     """
     features, grad_out = features.contiguous(), grad_out.contiguous()
+    n_in, c_in = features.shape
+    volume, _, c_out = weight.shape
     grad_in = grad_w = None
     if need_input:
         weight_t = weight.transpose(1, 2).contiguous()
-        if kmap.symmetric:  # column K-1-k of the table is offset k seen from the input side
-            grad_in = _gather_mm(grad_out, weight_t, kmap.table, kmap.n_in, True)
-        else:
-            grad_in = _gather_mm(grad_out, weight_t, kmap.transposed().table, kmap.n_in, False)
+        # the map from the input side: a symmetric map itself, offsets reversed (column K-1-k is
+        # offset k seen from the input), else the transposed map
+        side, reverse = (kmap, True) if kmap.symmetric else (kmap.transposed(), False)
+        if not need_weight:
+            return _gather_mm(grad_out, weight_t, side, reverse), None
+        grad_in = features.new_empty((n_in, c_in))
+        grad_w = weight.new_empty((volume, c_in, c_out))
+        start, idx, row = pair_lists(side)
+        fn = getattr(library(), f"mos4d_conv_backward_{_SUFFIX[features.dtype]}")
+        fn(features.data_ptr(), n_in, c_in, grad_out.data_ptr(), c_out, weight_t.data_ptr(), start.data_ptr(),
+           idx.data_ptr(), row.data_ptr(), volume, int(reverse), grad_in.data_ptr(), grad_w.data_ptr(),
+           torch.get_num_threads())
+        return grad_in, grad_w
     if need_weight:
-        n_in, c_in = features.shape
-        volume, _, c_out = weight.shape
         grad_w = weight.new_empty((volume, c_in, c_out))
         table = _table(kmap.table)
         fn = getattr(library(), f"mos4d_weight_grad_{_SUFFIX[features.dtype]}")

@@ -1,41 +1,60 @@
-// weight_grad: dw[k] = sum_o x[table[o, k]]^T g[o]. A partial dw per chunk of output rows,
-// the chunks summed in a fixed order; the count of chunks does not depend on the thread count,
-// so neither does the result.
+// The backward of out[o] = sum_k x[table[o, k]] @ w[k].
+//
+// conv_backward: both gradients in one pass over the input rows i, from the pair lists of the
+// table seen from the input side (the output row o that reads i at each offset; a symmetric
+// map's own lists, offsets reversed). Each listed g[o] feeds gx[i] += g[o] @ w[k]^T and
+// dw[k] += x[i]^T g[o] while it is in cache: one gather of g per pair instead of a gather of
+// g (input gradient) and one of x (weight gradient) in two passes, each costing about a
+// forward.
+//
+// weight_grad: dw alone, over the output rows of the table (a layer whose input needs no
+// gradient: the first, one channel into 8, whose 125-offset map has no pair lists).
+//
+// dw: a partial sum per chunk of rows, the chunks summed in a fixed order; the count of chunks
+// does not depend on the thread count, so neither does the result.
 
 #include "fused_conv.h"
 
 namespace mos4d {
 
-// part[c, :] += sum_p xs[p][c] * gs[p][:] over n pairs (part: ci x co).
-template <typename T, int NV>
-void outer_sum(const T* const* xs, const T* const* gs, int n, int ci, int co, T* part) {
+// part[c, :] += sum_p xs[p][c] * gs[p][:] over n pairs (part: ci x co), xs and gs any lists
+// of rows (Rows, or arrays of pointers).
+template <typename T, int NV, typename XS, typename GS>
+void outer_sum_of(const XS& xs, const GS& gs, int n, int ci, int co, T* part) {
   if constexpr (NV == 0) {
-    for (int p = 0; p < n; ++p)
+    for (int p = 0; p < n; ++p) {
+      const T *xr = xs[p], *gr = gs[p];
       for (int c = 0; c < ci; ++c) {
-        const T xv = xs[p][c];
+        const T xv = xr[c];
         T* d = part + int64_t(c) * co;
 #pragma omp simd
-        for (int j = 0; j < co; ++j) d[j] += xv * gs[p][j];
+        for (int j = 0; j < co; ++j) d[j] += xv * gr[j];
       }
+    }
   } else {
     using V = typename Vec<T>::type;
-    constexpr int L = Vec<T>::lanes, CO = NV * L, CR = at_once(NV);
+    // CR channels x TV vectors of part at a time: wide rows in tiles of 3 or 4 vectors, so
+    // that a tile's loads of g are shared by CR channels (one channel of 8 vectors loads as
+    // much as it multiplies)
+    constexpr int L = Vec<T>::lanes, CO = NV * L, TV = NV <= 4 ? NV : NV == 6 ? 3 : 4, CR = at_once(TV);
     int c = 0;
-    for (; c + CR <= ci; c += CR) {
-      V a[CR][NV];
-      for (int r = 0; r < CR; ++r)
-        for (int v = 0; v < NV; ++v) a[r][v] = load(part + int64_t(c + r) * CO + v * L);
-      for (int p = 0; p < n; ++p) {
-        V g[NV];
-        for (int v = 0; v < NV; ++v) g[v] = load(gs[p] + v * L);
-        for (int r = 0; r < CR; ++r) {
-          const T xv = xs[p][c + r];
-          for (int v = 0; v < NV; ++v) a[r][v] += xv * g[v];
+    for (; c + CR <= ci; c += CR)
+      for (int t = 0; t < NV; t += TV) {
+        V a[CR][TV];
+        for (int r = 0; r < CR; ++r)
+          for (int v = 0; v < TV; ++v) a[r][v] = load(part + int64_t(c + r) * CO + (t + v) * L);
+        for (int p = 0; p < n; ++p) {
+          const T *xr = xs[p] + c, *gr = gs[p] + t * L;
+          V g[TV];
+          for (int v = 0; v < TV; ++v) g[v] = load(gr + v * L);
+          for (int r = 0; r < CR; ++r) {
+            const T xv = xr[r];
+            for (int v = 0; v < TV; ++v) a[r][v] += xv * g[v];
+          }
         }
+        for (int r = 0; r < CR; ++r)
+          for (int v = 0; v < TV; ++v) store(part + int64_t(c + r) * CO + (t + v) * L, a[r][v]);
       }
-      for (int r = 0; r < CR; ++r)
-        for (int v = 0; v < NV; ++v) store(part + int64_t(c + r) * CO + v * L, a[r][v]);
-    }
     for (; c < ci; ++c) {  // two chains over the pairs, summed at the end
       V a[2][NV] = {};
       int p = 0;
@@ -50,41 +69,47 @@ void outer_sum(const T* const* xs, const T* const* gs, int n, int ci, int co, T*
   }
 }
 
-// Thin layers: dw[k] of CI x NV vectors in registers over a panel of rows, every slot of the
-// table visited (an absent input is a row of zeros), U partial sums over alternate rows
-// (added at the end of the panel) so that a one-channel layer is not one dependent chain.
+// The same, n <= WBLOCK. Where the pairs are gone over more than once (more channels than at
+// once, or more than one tile), their rows are looked up once first.
+template <typename T, int NV, typename XS, typename GS>
+void outer_sum(const XS& xs, const GS& gs, int n, int ci, int co, T* part) {
+  constexpr int TV = NV <= 4 ? NV : NV == 6 ? 3 : 4;
+  if (NV > TV || ci > at_once(TV)) {
+    const T *xp[WBLOCK], *gp[WBLOCK];
+    for (int p = 0; p < n; ++p) {
+      xp[p] = xs[p];
+      gp[p] = gs[p];
+    }
+    outer_sum_of<T, NV>(xp, gp, n, ci, co, part);
+  } else {
+    outer_sum_of<T, NV>(xs, gs, n, ci, co, part);
+  }
+}
+
+// Thin layers: every slot of the table visited, row by row (an absent input is a row of
+// zeros): g[o] stays in registers for the row and dw (K x CI x CO, a few KiB) in L1. The table
+// is read in its own order; down columns, a panel's rows are as many cache lines, which
+// cost more than the loads and stores of dw.
 template <typename T, int CI, int NV>
 void weight_grad_dense(const T* x, int64_t n_in, const T* g, const int32_t* table, int64_t n_out, int K,
                        T* parts, int64_t chunks, int threads) {
   using V = typename Vec<T>::type;
-  constexpr int L = Vec<T>::lanes, CO = NV * L, U = CI * NV >= 4 ? 1 : 4 / (CI * NV);
-  constexpr int64_t PANEL = 64;  // rows: the panel's table stays in L1 across its offsets
+  constexpr int L = Vec<T>::lanes, CO = NV * L;
   const int64_t size = int64_t(K) * CI * CO;
   const T zeros[CI] = {};
 #pragma omp parallel for num_threads(threads) schedule(dynamic, 1)
   for (int64_t ch = 0; ch < chunks; ++ch) {
     T* part = parts + ch * size;
-    const int64_t lo = n_out * ch / chunks, hi = n_out * (ch + 1) / chunks;
-    for (int64_t o0 = lo; o0 < hi; o0 += PANEL) {
-      const int64_t nb = std::min(PANEL, hi - o0);
+    for (int64_t o = n_out * ch / chunks; o < n_out * (ch + 1) / chunks; ++o) {
+      V gv[NV];
+      for (int v = 0; v < NV; ++v) gv[v] = load(g + o * CO + v * L);
+      const int32_t* trow = table + o * K;
       for (int k = 0; k < K; ++k) {
-        V a[U][CI][NV] = {};
-        for (int64_t r0 = 0; r0 < nb; r0 += U)
-          for (int u = 0; u < U; ++u) {  // rows past the panel: its last row, absent
-            const int64_t o = o0 + std::min<int64_t>(r0 + u, nb - 1);
-            const uint32_t i = uint32_t(table[o * K + k]);
-            const T* xr = pick(i < uint64_t(n_in) && r0 + u < nb, x + int64_t(i) * CI, zeros);
-            const T* gr = g + o * CO;
-            for (int c = 0; c < CI; ++c)
-              for (int v = 0; v < NV; ++v) a[u][c][v] += xr[c] * load(gr + v * L);
-          }
+        const uint32_t i = uint32_t(trow[k]);
+        const T* xr = pick(i < uint64_t(n_in), x + int64_t(i) * CI, zeros);
         T* d = part + int64_t(k) * CI * CO;
         for (int c = 0; c < CI; ++c)
-          for (int v = 0; v < NV; ++v) {
-            V sum = a[0][c][v];
-            for (int u = 1; u < U; ++u) sum += a[u][c][v];
-            store(d + c * CO + v * L, load(d + c * CO + v * L) + sum);
-          }
+          for (int v = 0; v < NV; ++v) store(d + c * CO + v * L, load(d + c * CO + v * L) + xr[c] * gv[v]);
       }
     }
   }
@@ -104,7 +129,7 @@ void weight_grad(const T* x, int64_t n_in, int ci, const T* g, int co, const int
   }
 #pragma omp parallel num_threads(threads)
   {
-    std::vector<const T*> xs(KGROUP * WBLOCK), gs(KGROUP * WBLOCK);
+    std::vector<int32_t> from(KGROUP * WBLOCK), rows(KGROUP * WBLOCK);
     int cnt[KGROUP];
 #pragma omp for schedule(dynamic, 1)
     for (int64_t ch = 0; ch < (dense ? 0 : chunks); ++ch) {
@@ -117,20 +142,106 @@ void weight_grad(const T* x, int64_t n_in, int ci, const T* g, int co, const int
           for (int kk = 0; kk < kn; ++kk) cnt[kk] = 0;
           for (int64_t r = 0; r < nb; ++r) {
             const int32_t* trow = table + (o0 + r) * K + k0;
+            if (k0 == 0 && o0 + WBLOCK + r < n_out) prefetch_row(trow + WBLOCK * K, K);
             for (int kk = 0; kk < kn; ++kk) {
-              const uint32_t i = uint32_t(trow[kk]);
-              const bool present = i < uint64_t(n_in);
+              const int32_t i = trow[kk];
               const int64_t at = kk * WBLOCK + cnt[kk];
-              xs[at] = pick(present, x + int64_t(i) * ci, x);
-              gs[at] = g + (o0 + r) * co;
-              cnt[kk] += present;
+              from[at] = i;
+              rows[at] = int32_t(r);
+              cnt[kk] += uint32_t(i) < uint64_t(n_in);
             }
           }
           for (int kk = 0; kk < kn; ++kk)
             if (cnt[kk])
-              outer_sum<T, NV>(xs.data() + kk * WBLOCK, gs.data() + kk * WBLOCK, cnt[kk], ci, co,
+              outer_sum<T, NV>(Rows<T, int32_t>{x, from.data() + kk * WBLOCK, ci},
+                               Rows<T, int32_t>{g + o0 * co, rows.data() + kk * WBLOCK, co}, cnt[kk], ci, co,
                                part + int64_t(k0 + kk) * ci * co);
         }
+      }
+    }
+#pragma omp for schedule(static)
+    for (int64_t e = 0; e < size; ++e) {
+      T s = parts[e];
+      for (int64_t ch = 1; ch < chunks; ++ch) s += parts[ch * size + e];
+      dw[e] = s;
+    }
+  }
+}
+
+// The compiled variant of a kernel for a width: both gradients need one each, for different
+// widths (gx has ci channels, dw's rows co), so they are picked at run time, once per call.
+template <typename T>
+int vectors(int width) {  // MOS4D_WIDTHS' cases; 0: the generic loops
+  const int nv = width % Vec<T>::lanes ? 0 : width / Vec<T>::lanes;
+  return nv == 1 || nv == 2 || nv == 3 || nv == 4 || nv == 6 || nv == 8 || nv == 12 ? nv : 0;
+}
+
+template <typename T>
+using RowsFn = void (*)(const Rows<T, int32_t>&, const uint8_t*, int, const T*, int, int, T*);
+template <typename T>
+using OuterFn = void (*)(const Rows<T, uint8_t>&, const Rows<T, int32_t>&, int, int, int, T*);
+
+template <typename T>
+RowsFn<T> rows_kernel(int nv) {
+  switch (nv) {
+    case 1: return rows_times_w<T, 1>;
+    case 2: return rows_times_w<T, 2>;
+    case 3: return rows_times_w<T, 3>;
+    case 4: return rows_times_w<T, 4>;
+    case 6: return rows_times_w<T, 6>;
+    case 8: return rows_times_w<T, 8>;
+    case 12: return rows_times_w<T, 12>;
+    default: return rows_times_w<T, 0>;
+  }
+}
+
+template <typename T>
+OuterFn<T> outer_kernel(int nv) {
+  switch (nv) {
+    case 1: return outer_sum<T, 1, Rows<T, uint8_t>, Rows<T, int32_t>>;
+    case 2: return outer_sum<T, 2, Rows<T, uint8_t>, Rows<T, int32_t>>;
+    case 3: return outer_sum<T, 3, Rows<T, uint8_t>, Rows<T, int32_t>>;
+    case 4: return outer_sum<T, 4, Rows<T, uint8_t>, Rows<T, int32_t>>;
+    case 6: return outer_sum<T, 6, Rows<T, uint8_t>, Rows<T, int32_t>>;
+    case 8: return outer_sum<T, 8, Rows<T, uint8_t>, Rows<T, int32_t>>;
+    case 12: return outer_sum<T, 12, Rows<T, uint8_t>, Rows<T, int32_t>>;
+    default: return outer_sum<T, 0, Rows<T, uint8_t>, Rows<T, int32_t>>;
+  }
+}
+
+// lists: the pair lists (fused_conv.h) of the table from the input side, (n_in, K): column k'
+// of row i is the output row that reads input i at offset k (k' = K-1-k when reverse: a
+// symmetric map's own table). wt: w transposed per offset (K x co x ci). Writes gx (n_in x ci)
+// and dw (K x ci x co).
+template <typename T>
+void conv_backward(const T* x, int64_t n_in, int ci, const T* g, int co, const T* wt, const Lists& lists,
+                   bool reverse, T* gx, T* dw, int threads) {
+  const int K = lists.K;
+  const RowsFn<T> rows_fn = rows_kernel<T>(vectors<T>(ci));
+  const OuterFn<T> outer_fn = outer_kernel<T>(vectors<T>(co));
+  const int64_t size = int64_t(K) * ci * co, blocks = (n_in + BLOCK - 1) / BLOCK;
+  const int64_t chunks = std::max<int64_t>(1, std::min(MAX_CHUNKS, (n_in + CHUNK_ROWS - 1) / CHUNK_ROWS));
+  std::vector<T> parts(chunks * size, T(0));
+#pragma omp parallel num_threads(threads)
+  {
+    std::vector<T> acc((BLOCK + 1) * ci);  // row BLOCK: where padding rows go
+#pragma omp for schedule(dynamic, 1)
+    for (int64_t ch = 0; ch < chunks; ++ch) {
+      T* part = parts.data() + ch * size;
+      const int64_t b0 = blocks * ch / chunks, b1 = blocks * (ch + 1) / chunks;
+      for (int64_t b = b0; b < b1; ++b) {
+        const int64_t i0 = b * BLOCK, nb = std::min(BLOCK, n_in - i0);
+        std::fill(acc.begin(), acc.begin() + nb * ci, T(0));
+        for (int k = 0; k < K; ++k) {
+          const int col = reverse ? K - 1 - k : k;
+          const int n = lists.count(b, col);
+          if (n == 0) continue;
+          const int64_t at = lists.begin(b, col);
+          const Rows<T, int32_t> gs{g, lists.idx + at, co};
+          outer_fn(Rows<T, uint8_t>{x + i0 * ci, lists.row + at, ci}, gs, n, ci, co, part + int64_t(k) * ci * co);
+          rows_fn(gs, lists.row + at, n, wt + int64_t(k) * co * ci, co, ci, acc.data());
+        }
+        std::memcpy(gx + i0 * ci, acc.data(), sizeof(T) * nb * ci);
       }
     }
 #pragma omp for schedule(static)
@@ -150,6 +261,7 @@ void weight_grad_any(const T* x, int64_t n_in, int ci, const T* g, int co, const
 
 }  // namespace mos4d
 
+using mos4d::conv_backward;
 using mos4d::weight_grad_any;
 
 extern "C" {
@@ -162,6 +274,18 @@ void mos4d_weight_grad_f32(const float* x, int64_t n_in, int ci, const float* g,
 void mos4d_weight_grad_f64(const double* x, int64_t n_in, int ci, const double* g, int co, const int32_t* table,
                            int64_t n_out, int K, double* dw, int threads) {
   weight_grad_any<double>(x, n_in, ci, g, co, table, n_out, K, dw, threads);
+}
+
+void mos4d_conv_backward_f32(const float* x, int64_t n_in, int ci, const float* g, int co, const float* wt,
+                             const int64_t* start, const int32_t* idx, const uint8_t* row, int K, int reverse,
+                             float* gx, float* dw, int threads) {
+  conv_backward<float>(x, n_in, ci, g, co, wt, mos4d::Lists{start, idx, row, K}, reverse != 0, gx, dw, threads);
+}
+
+void mos4d_conv_backward_f64(const double* x, int64_t n_in, int ci, const double* g, int co, const double* wt,
+                             const int64_t* start, const int32_t* idx, const uint8_t* row, int K, int reverse,
+                             double* gx, double* dw, int threads) {
+  conv_backward<double>(x, n_in, ci, g, co, wt, mos4d::Lists{start, idx, row, K}, reverse != 0, gx, dw, threads);
 }
 
 }  // extern "C"

@@ -96,6 +96,8 @@ class KernelMap:
         self._transposed: KernelMap | None = None
         self._counts: list[int] | None = None
         self._pairs: list[tuple[torch.Tensor, torch.Tensor]] | None = None
+        # the fused CPU path's pair lists of the table (fused_conv.pair_lists), made on first use
+        self.fused_lists: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
 
     @property
     def volume(self) -> int:

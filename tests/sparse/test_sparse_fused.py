@@ -92,10 +92,41 @@ def test_fused_does_not_depend_on_the_thread_count():
     results = []
     for threads in (1, 2):
         torch.set_num_threads(threads)
-        results.append((fused_conv.forward(f, w, kmap), *fused_conv.backward(f, w, g, kmap, True, True)))
+        kmap.fused_lists = None  # listed again with this many threads
+        results.append((fused_conv.forward(f, w, kmap), *fused_conv.backward(f, w, g, kmap, True, True),
+                        *fused_conv.pair_lists(kmap)))
     torch.set_num_threads(1)
     for a, b in zip(*results):
         assert torch.equal(a, b)
+
+
+@needs_fused
+@pytest.mark.parametrize("kernel,stride,transposed", MAPS[:2] + MAPS[-1:])
+def test_pair_lists_list_the_table(kernel, stride, transposed):
+    kmap = _kmap(kernel, stride, transposed, n=2000)
+    start, idx, row = fused_conv.pair_lists(kmap)
+    block, volume = fused_conv.library().mos4d_list_block(), kmap.volume
+    assert fused_conv.pair_lists(kmap)[0] is start  # cached on the map
+    assert len(start) == -(-kmap.n_out // block) * volume + 1 and int(start[-1]) == len(idx) == sum(kmap.counts)
+    for b in range(0, kmap.n_out, block):
+        rows = kmap.table[b:b + block]
+        for c in range(volume):
+            at = b // block * volume + c
+            present = torch.nonzero(rows[:, c] < kmap.n_in).squeeze(1)
+            lo, hi = int(start[at]), int(start[at + 1])
+            assert torch.equal(row[lo:hi].long(), present) and torch.equal(idx[lo:hi], rows[present, c].int())
+
+
+@needs_fused
+def test_thin_layer_the_same_with_and_without_pair_lists():
+    """The one-channel layer computes every slot of a map no layer has listed, else reads its lists: the same sums."""
+    kmap = _kmap((3, 3, 3, 3), (1, 1, 1, 1), False, n=3000)
+    gen = torch.Generator().manual_seed(7)
+    f, w = torch.randn(kmap.n_in, 1, generator=gen), torch.randn(kmap.volume, 1, 8, generator=gen)
+    every_slot = fused_conv.forward(f, w, kmap)
+    assert kmap.fused_lists is None  # it did not list the map
+    fused_conv.pair_lists(kmap)
+    assert torch.equal(fused_conv.forward(f, w, kmap), every_slot)
 
 
 @needs_fused
