@@ -11,9 +11,11 @@ time per step times the row's scans (a row that was re-run, not revalidated, is 
 ``cpu_ms_mean``). Data simulation is left out of all three: a world is built once per machine and
 cached.
 
-    python benchmarks/leaderboard_cost.py [--out leaderboard] [--quick]
+    python benchmarks/leaderboard_cost.py [--out leaderboard] [--quick] [--suites A,B] [--without METHOD]
 
-``--quick`` reads the first suite only. Last line: ``revalidate_vs_rerun=`` (method time),
+``--quick`` reads the first suite only; ``--suites`` some suites only; ``--without`` leaves a method's
+rows out (repeatable), so that a leaderboard that has grown since a figure was measured can be
+priced on that figure's cells. Last line: ``revalidate_vs_rerun=`` (method time),
 ``steps_ratio=`` (scans the probes stepped over the revalidated cells' scans), ``rerun_core_h=``,
 ``revalidate_core_h=``, ``now_core_h=`` (a full re-run at the speed of the current code),
 ``revalidated_cells=``.
@@ -30,9 +32,9 @@ import pandas as pd
 from mos4d_bench.report.leaderboard import leaderboard_suites
 
 
-def suite_cost(table: Path) -> dict[str, float]:
+def suite_cost(table: Path, without: tuple[str, ...] = ()) -> dict[str, float]:
     board = pd.read_csv(table)
-    ok = board[board["status"] == "ok"]
+    ok = board[(board["status"] == "ok") & ~board["method"].isin(without)]
     own_s = pd.to_numeric(ok["cpu_ms_mean"], errors="coerce").fillna(0.0) * ok["n_scans"] / 1e3
     rerun_s = float(own_s.sum())
     records = []
@@ -54,8 +56,17 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("leaderboard"), help="the committed leaderboard folder")
     parser.add_argument("--quick", action="store_true", help="the first suite only")
+    parser.add_argument("--suites", help="comma-separated suite stems (default: the default leaderboard's)")
+    parser.add_argument("--without", action="append", default=[], metavar="METHOD",
+                        help="leave this method's rows out (repeatable)")
     args = parser.parse_args()
     stems = [Path(p).stem for p in leaderboard_suites()]
+    if args.suites:
+        wanted = [s.strip() for s in args.suites.split(",") if s.strip()]
+        unknown = sorted(set(wanted) - set(stems))
+        if unknown:
+            parser.error(f"not on the default leaderboard: {', '.join(unknown)}")
+        stems = [s for s in stems if s in wanted]
     if args.quick:
         stems = stems[:1]
     total = {"cells": 0, "scans": 0.0, "rerun_s": 0.0, "now_s": 0.0, "revalidated": 0, "probe_steps": 0.0,
@@ -63,7 +74,7 @@ def main() -> None:
     print(f"{'suite':32s} {'cells':>5s} {'re-run core-h':>13s} {'now core-h':>10s} {'revalidated':>11s} "
           f"{'probe core-h':>12s}")
     for stem in stems:
-        cost = suite_cost(args.out / f"{stem}.csv")
+        cost = suite_cost(args.out / f"{stem}.csv", tuple(args.without))
         for key in total:
             total[key] += cost[key]
         print(f"{stem:32s} {cost['cells']:5d} {cost['rerun_s'] / 3600:13.3f} {cost['now_s'] / 3600:10.3f} "
