@@ -33,8 +33,9 @@ from mos4d_bench.types import StepOutput
 from mos4d_bench.weights import WeightsNotFoundError, resolve_settings, shipped_names, shipped_weights
 
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
-# Table I's model (mos4d-urban-long in suites/common/models-synthetic-v2.toml): a plain `mos4d` is its row.
-DEFAULT_WEIGHTS = WEIGHTS_DIR / "mos4d_urban_long" / "mos4d_urban_long.pt"
+# Table I's model (mos4d-urban-dr in suites/common/models-synthetic-v2.toml, the domain-randomised
+# successor of mos4d-urban-long under docs/methods.md's rule): a plain `mos4d` is its row.
+DEFAULT_WEIGHTS = WEIGHTS_DIR / "mos4d_urban_dr" / "mos4d_urban_dr.pt"
 TRAIN_HINT = "mos4d-bench train mos4d --data ROOT --out DIR (see methods/mos4d/weights/README.md)"
 
 

@@ -188,7 +188,7 @@ def test_shipped_weights_carry_their_validated_settings():
     by_prior = card["prior_selection"]["final_iou_by_prior"]
     assert float(max(by_prior, key=by_prior.get)) == params["prior"]  # p0 chosen on validation
     assert card["shipped"]["sha256"] == file_sha256(DEFAULT_WEIGHTS)  # the card describes the shipped bytes
-    assert DEFAULT_WEIGHTS.name == "mos4d_urban_long.pt"  # Table I's model: a plain `mos4d` is its row
+    assert DEFAULT_WEIGHTS.name == "mos4d_urban_dr.pt"  # Table I's model: a plain `mos4d` is its row
     assert card["command"] in {s["command"] for s in card["sittings"]}  # the card quotes a sitting that ran
 
 

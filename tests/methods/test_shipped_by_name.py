@@ -12,7 +12,7 @@ from mos4d_bench.testing import write_toy_sequence
 
 
 @pytest.mark.parametrize("method, name, default", [
-    ("mos4d", "mos4d_urban_long", "mos4d_urban_long.pt"),
+    ("mos4d", "mos4d_urban_dr", "mos4d_urban_dr.pt"),
     ("lmnet", "lmnet_urban_long", "lmnet_urban_long.pt"),
     ("semantic-movable", "semantic_urban", "semantic_urban"),
 ])
