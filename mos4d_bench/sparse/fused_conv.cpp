@@ -1,9 +1,10 @@
 // gather_mm: out[o] = sum_k src[table[o, k']] @ w[k], k ascending, k' = reverse ? K-1-k : k
 // (the forward, and the input gradient over the transposed table with W^T). Each output row is
 // accumulated in registers or a private buffer and written once: no atomics, and the result
-// does not depend on the thread count. Thin layers compute every slot of the table
-// (gather_mm_dense); the others go over the table's pair lists (see fused_conv.h), offset by
-// offset within a block of rows, so that W[k] stays in cache for the block (gather_mm).
+// does not depend on the thread count. The one-channel first layer computes every slot of its
+// table (gather_mm_dense); the others go over the table's pair lists (see fused_conv.h),
+// offset by offset within a block of rows, so that W[k] stays in cache for the block
+// (gather_mm).
 //
 // list_count, list_fill: the pair lists of a table.
 
@@ -11,9 +12,10 @@
 
 namespace mos4d {
 
-// Thin layers (few channels): R rows at a time straight into registers, every slot of the
-// table computed, an absent input read as a row of zeros. Wasted multiply-adds on the absent
-// slots cost less here than listing the present ones; the sums are the same, in the same order.
+// The one-channel first layer (gather_dense): R rows at a time straight into registers, every
+// slot of the table computed, an absent input read as a row of zeros. Wasted multiply-adds on
+// the absent slots cost less here than listing the present ones; the sums are the same, in the
+// same order.
 template <typename T, int NV>
 void gather_mm_dense(const T* src, int64_t n_src, int ci, const T* w, const int32_t* table,
                      int64_t n_out, int K, bool reverse, T* out, int threads) {
@@ -33,15 +35,7 @@ void gather_mm_dense(const T* src, int64_t n_src, int ci, const T* w, const int3
         const uint32_t i = uint32_t(table[std::min<int64_t>(o0 + r, n_out - 1) * K + col]);
         p[r] = pick(i < uint64_t(n_src) && r < nr, src + int64_t(i) * ci, zeros.data());
       }
-      const T* wk = w + int64_t(k) * ci * CO;
-      for (int c = 0; c < ci; ++c) {
-        V wv[NV];
-        for (int v = 0; v < NV; ++v) wv[v] = load(wk + int64_t(c) * CO + v * L);
-        for (int r = 0; r < R; ++r) {
-          const T xv = p[r][c];
-          for (int v = 0; v < NV; ++v) a[r][v] += xv * wv[v];
-        }
-      }
+      mul_add_rows<T, NV, R>(p, w + int64_t(k) * ci * CO, ci, a);
     }
     for (int r = 0; r < nr; ++r)
       for (int v = 0; v < NV; ++v) store(out + (o0 + r) * CO + v * L, a[r][v]);
@@ -52,7 +46,6 @@ void gather_mm_dense(const T* src, int64_t n_src, int ci, const T* w, const int3
 template <typename T, int NV>
 void gather_mm(const T* src, int ci, const T* w, int co, const Lists& lists, int64_t n_out, bool reverse, T* out,
                int threads) {
-  const int K = lists.K;
   const int64_t blocks = (n_out + BLOCK - 1) / BLOCK;
 #pragma omp parallel num_threads(threads)
   {
@@ -61,37 +54,29 @@ void gather_mm(const T* src, int ci, const T* w, int co, const Lists& lists, int
     for (int64_t b = 0; b < blocks; ++b) {
       const int64_t o0 = b * BLOCK, nb = std::min(BLOCK, n_out - o0);
       std::fill(acc.begin(), acc.begin() + nb * co, T(0));
-      for (int k = 0; k < K; ++k) {
-        const int col = reverse ? K - 1 - k : k;
-        const int n = lists.count(b, col);
-        if (n == 0) continue;
-        const int64_t at = lists.begin(b, col);
+      for_each_pairs(lists, b, reverse, [&](int k, int64_t at, int n) {
         rows_times_w<T, NV>(Rows<T, int32_t>{src, lists.idx + at, ci}, lists.row + at, n, w + int64_t(k) * ci * co,
                             ci, co, acc.data());
-      }
+      });
       std::memcpy(out + o0 * co, acc.data(), sizeof(T) * nb * co);
     }
   }
 }
 
+// The widths gather_dense() admits: one input channel into one vector.
 template <typename T>
 void gather_dense_any(const T* src, int64_t n_src, int ci, const T* w, int co, const int32_t* table, int64_t n_out,
                       int K, int reverse, T* out, int threads) {
-  switch (co / Vec<T>::lanes) {  // the widths gather_dense() admits
-    case 1: return gather_mm_dense<T, 1>(src, n_src, ci, w, table, n_out, K, reverse != 0, out, threads);
-    case 2: return gather_mm_dense<T, 2>(src, n_src, ci, w, table, n_out, K, reverse != 0, out, threads);
-    case 3: return gather_mm_dense<T, 3>(src, n_src, ci, w, table, n_out, K, reverse != 0, out, threads);
-    case 4: return gather_mm_dense<T, 4>(src, n_src, ci, w, table, n_out, K, reverse != 0, out, threads);
-    case 6: return gather_mm_dense<T, 6>(src, n_src, ci, w, table, n_out, K, reverse != 0, out, threads);
-    case 8: return gather_mm_dense<T, 8>(src, n_src, ci, w, table, n_out, K, reverse != 0, out, threads);
-  }
+  if (gather_dense<T>(ci, co)) gather_mm_dense<T, 1>(src, n_src, ci, w, table, n_out, K, reverse != 0, out, threads);
 }
 
 template <typename T>
 void gather_lists_any(const T* src, int ci, const T* w, int co, const int64_t* start, const int32_t* idx,
                       const uint8_t* row, int64_t n_out, int K, int reverse, T* out, int threads) {
   const Lists lists{start, idx, row, K};
-  MOS4D_WIDTHS(gather_mm, src, ci, w, co, lists, n_out, reverse != 0, out, threads)
+  with_vectors(vectors<T>(co), [&](auto nv) {
+    gather_mm<T, decltype(nv)::value>(src, ci, w, co, lists, n_out, reverse != 0, out, threads);
+  });
 }
 
 // start[b*K + c + 1] = the present slots of column c in block b; then start = their prefix sums

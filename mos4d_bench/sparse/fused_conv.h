@@ -18,6 +18,7 @@
 #include <algorithm>
 #include <cstdint>
 #include <cstring>
+#include <type_traits>
 #include <vector>
 
 namespace mos4d {
@@ -26,7 +27,6 @@ constexpr int64_t BLOCK = 128;        // rows per block of a pair list (row fits
 constexpr int64_t WBLOCK = 256;       // output rows per panel of weight_grad
 constexpr int64_t CHUNK_ROWS = 2048;  // rows per partial dw (at most MAX_CHUNKS)
 constexpr int64_t MAX_CHUNKS = 16;
-constexpr int DENSE_LIMIT = 1;        // input channels x output vectors up to which gather_mm may go dense
 constexpr int KGROUP = 16;            // offsets whose pairs weight_grad lists in one pass over a panel
 constexpr int VBYTES = 32;            // one AVX register; two SSE ones where there is no AVX
 
@@ -75,6 +75,24 @@ struct Rows {
   const T* operator[](int p) const { return base + int64_t(idx[p]) * stride; }
 };
 
+// a[r] += s[r] @ wk for R rows in registers (wk: ci x co, co = NV vectors): W's row c loaded
+// once for the R rows. The one register kernel of the forward and the input gradient, listed
+// pairs (rows_group) and every slot (gather_mm_dense) alike, so that both sum the same way.
+template <typename T, int NV, int R>
+__attribute__((always_inline)) inline void mul_add_rows(const T* const (&s)[R], const T* wk, int ci,
+                                                        typename Vec<T>::type (&a)[R][NV]) {
+  using V = typename Vec<T>::type;
+  constexpr int L = Vec<T>::lanes, CO = NV * L;
+  for (int c = 0; c < ci; ++c) {
+    V w[NV];
+    for (int v = 0; v < NV; ++v) w[v] = load(wk + int64_t(c) * CO + v * L);
+    for (int r = 0; r < R; ++r) {
+      const T xv = s[r][c];
+      for (int v = 0; v < NV; ++v) a[r][v] += xv * w[v];
+    }
+  }
+}
+
 // acc[rows[p..p+R)] += src[p..p+R) @ wk in registers; wk is ci x co, co = NV vectors.
 template <typename T, int NV, int R>
 __attribute__((always_inline)) inline void rows_group(const Rows<T, int32_t>& src, const uint8_t* rows, int p,
@@ -87,14 +105,7 @@ __attribute__((always_inline)) inline void rows_group(const Rows<T, int32_t>& sr
     s[r] = src[p + r];
     for (int v = 0; v < NV; ++v) a[r][v] = load(acc + int64_t(rows[p + r]) * CO + v * L);
   }
-  for (int c = 0; c < ci; ++c) {
-    V w[NV];
-    for (int v = 0; v < NV; ++v) w[v] = load(wk + int64_t(c) * CO + v * L);
-    for (int r = 0; r < R; ++r) {
-      const T xv = s[r][c];
-      for (int v = 0; v < NV; ++v) a[r][v] += xv * w[v];
-    }
-  }
+  mul_add_rows<T, NV, R>(s, wk, ci, a);
   for (int r = 0; r < R; ++r)
     for (int v = 0; v < NV; ++v) store(acc + int64_t(rows[p + r]) * CO + v * L, a[r][v]);
 }
@@ -144,27 +155,47 @@ struct Lists {
   int count(int64_t b, int c) const { return int(start[b * K + c + 1] - start[b * K + c]); }
 };
 
-// Widths compiled as whole vectors (8-96 float channels); any other goes the generic way.
-#define MOS4D_WIDTHS(F, ...)                                   \
-  switch (co % Vec<T>::lanes ? 0 : co / Vec<T>::lanes) {       \
-    case 1: F<T, 1>(__VA_ARGS__); break;                       \
-    case 2: F<T, 2>(__VA_ARGS__); break;                       \
-    case 3: F<T, 3>(__VA_ARGS__); break;                       \
-    case 4: F<T, 4>(__VA_ARGS__); break;                       \
-    case 6: F<T, 6>(__VA_ARGS__); break;                       \
-    case 8: F<T, 8>(__VA_ARGS__); break;                       \
-    case 12: F<T, 12>(__VA_ARGS__); break;                     \
-    default: F<T, 0>(__VA_ARGS__); break;                      \
+// fn(k, at, n) for every offset k of block b that has pairs, k ascending: the n pairs are entries
+// [at, at + n) of lists.idx and lists.row, listed at column K-1-k when reverse (a symmetric
+// map read from the input side). The walk of the forward and of the backward.
+template <typename F>
+inline void for_each_pairs(const Lists& lists, int64_t b, bool reverse, F&& fn) {
+  for (int k = 0; k < lists.K; ++k) {
+    const int col = reverse ? lists.K - 1 - k : k;
+    const int n = lists.count(b, col);
+    if (n) fn(k, lists.begin(b, col), n);
   }
+}
+
+// fn(std::integral_constant<int, NV>) for the widths compiled as whole vectors (8-96 float
+// channels), NV = 0 for any other (the generic loops): the one list of them.
+template <typename F>
+inline decltype(auto) with_vectors(int nv, F&& fn) {
+  switch (nv) {
+    case 1: return fn(std::integral_constant<int, 1>{});
+    case 2: return fn(std::integral_constant<int, 2>{});
+    case 3: return fn(std::integral_constant<int, 3>{});
+    case 4: return fn(std::integral_constant<int, 4>{});
+    case 6: return fn(std::integral_constant<int, 6>{});
+    case 8: return fn(std::integral_constant<int, 8>{});
+    case 12: return fn(std::integral_constant<int, 12>{});
+    default: return fn(std::integral_constant<int, 0>{});
+  }
+}
+
+// The compiled variant for a width of `width` channels: its whole vectors, or 0.
+template <typename T>
+inline int vectors(int width) {
+  const int nv = width % Vec<T>::lanes ? 0 : width / Vec<T>::lanes;
+  return with_vectors(nv, [](auto v) { return int(decltype(v)::value); });
+}
 
 // gather_mm may compute every slot of the table instead of listing its pairs (fused_conv.py:
-// where the map has no pair lists yet): the one-channel first layer, whose 125-offset map no
-// other layer shares. Listing costs ~2 ns a slot, once per map; thin layers with 8 channels or
-// more already gain on the one pass over the pairs that follows.
+// where the map has no pair lists yet): one input channel into one vector of outputs, the
+// one-channel first layer, whose 125-offset map no other layer shares. Listing costs ~2 ns a
+// slot, once per map; layers with 8 channels or more already gain on the one pass over the
+// pairs that follows.
 template <typename T>
-inline bool gather_dense(int ci, int co) {
-  const int nv = co % Vec<T>::lanes ? 0 : co / Vec<T>::lanes;
-  return (nv == 1 || nv == 2 || nv == 3 || nv == 4 || nv == 6 || nv == 8 || nv == 12) && ci * nv <= DENSE_LIMIT;
-}
+inline bool gather_dense(int ci, int co) { return ci == 1 && vectors<T>(co) == 1; }
 
 }  // namespace mos4d

@@ -62,7 +62,7 @@ from .kernel_map import KernelMap
 
 SOURCES = tuple(Path(__file__).with_name(name) for name in ("fused_conv.h", "fused_conv.cpp", "fused_grad.cpp"))
 # sources_sha256() of the files above (see the module doc)
-SOURCE_SHA256 = "1c0e63d096bced82465b20bb6b8d0d4974234248d20a691cbfddd3083c19e81b"
+SOURCE_SHA256 = "bb93467659a3f92e44a75b297a3406ae5cb16310ef2e513cc71bbff0d9cb1e43"
 FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-std=c++17")
 ENV = "MOS4D_SPARSE_FUSED"
 ABI = 2  # mos4d_fused_abi() of a library this module can call

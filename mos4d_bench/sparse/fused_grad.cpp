@@ -171,42 +171,20 @@ void weight_grad(const T* x, int64_t n_in, int ci, const T* g, int co, const int
 // The compiled variant of a kernel for a width: both gradients need one each, for different
 // widths (gx has ci channels, dw's rows co), so they are picked at run time, once per call.
 template <typename T>
-int vectors(int width) {  // MOS4D_WIDTHS' cases; 0: the generic loops
-  const int nv = width % Vec<T>::lanes ? 0 : width / Vec<T>::lanes;
-  return nv == 1 || nv == 2 || nv == 3 || nv == 4 || nv == 6 || nv == 8 || nv == 12 ? nv : 0;
-}
-
-template <typename T>
 using RowsFn = void (*)(const Rows<T, int32_t>&, const uint8_t*, int, const T*, int, int, T*);
 template <typename T>
 using OuterFn = void (*)(const Rows<T, uint8_t>&, const Rows<T, int32_t>&, int, int, int, T*);
 
 template <typename T>
-RowsFn<T> rows_kernel(int nv) {
-  switch (nv) {
-    case 1: return rows_times_w<T, 1>;
-    case 2: return rows_times_w<T, 2>;
-    case 3: return rows_times_w<T, 3>;
-    case 4: return rows_times_w<T, 4>;
-    case 6: return rows_times_w<T, 6>;
-    case 8: return rows_times_w<T, 8>;
-    case 12: return rows_times_w<T, 12>;
-    default: return rows_times_w<T, 0>;
-  }
+RowsFn<T> rows_kernel(int width) {
+  return with_vectors(vectors<T>(width), [](auto nv) -> RowsFn<T> { return rows_times_w<T, decltype(nv)::value>; });
 }
 
 template <typename T>
-OuterFn<T> outer_kernel(int nv) {
-  switch (nv) {
-    case 1: return outer_sum<T, 1, Rows<T, uint8_t>, Rows<T, int32_t>>;
-    case 2: return outer_sum<T, 2, Rows<T, uint8_t>, Rows<T, int32_t>>;
-    case 3: return outer_sum<T, 3, Rows<T, uint8_t>, Rows<T, int32_t>>;
-    case 4: return outer_sum<T, 4, Rows<T, uint8_t>, Rows<T, int32_t>>;
-    case 6: return outer_sum<T, 6, Rows<T, uint8_t>, Rows<T, int32_t>>;
-    case 8: return outer_sum<T, 8, Rows<T, uint8_t>, Rows<T, int32_t>>;
-    case 12: return outer_sum<T, 12, Rows<T, uint8_t>, Rows<T, int32_t>>;
-    default: return outer_sum<T, 0, Rows<T, uint8_t>, Rows<T, int32_t>>;
-  }
+OuterFn<T> outer_kernel(int width) {
+  return with_vectors(vectors<T>(width), [](auto nv) -> OuterFn<T> {
+    return outer_sum<T, decltype(nv)::value, Rows<T, uint8_t>, Rows<T, int32_t>>;
+  });
 }
 
 // lists: the pair lists (fused_conv.h) of the table from the input side, (n_in, K): column k'
@@ -217,8 +195,8 @@ template <typename T>
 void conv_backward(const T* x, int64_t n_in, int ci, const T* g, int co, const T* wt, const Lists& lists,
                    bool reverse, T* gx, T* dw, int threads) {
   const int K = lists.K;
-  const RowsFn<T> rows_fn = rows_kernel<T>(vectors<T>(ci));
-  const OuterFn<T> outer_fn = outer_kernel<T>(vectors<T>(co));
+  const RowsFn<T> rows_fn = rows_kernel<T>(ci);
+  const OuterFn<T> outer_fn = outer_kernel<T>(co);
   const int64_t size = int64_t(K) * ci * co, blocks = (n_in + BLOCK - 1) / BLOCK;
   const int64_t chunks = std::max<int64_t>(1, std::min(MAX_CHUNKS, (n_in + CHUNK_ROWS - 1) / CHUNK_ROWS));
   std::vector<T> parts(chunks * size, T(0));
@@ -232,15 +210,11 @@ void conv_backward(const T* x, int64_t n_in, int ci, const T* g, int co, const T
       for (int64_t b = b0; b < b1; ++b) {
         const int64_t i0 = b * BLOCK, nb = std::min(BLOCK, n_in - i0);
         std::fill(acc.begin(), acc.begin() + nb * ci, T(0));
-        for (int k = 0; k < K; ++k) {
-          const int col = reverse ? K - 1 - k : k;
-          const int n = lists.count(b, col);
-          if (n == 0) continue;
-          const int64_t at = lists.begin(b, col);
+        for_each_pairs(lists, b, reverse, [&](int k, int64_t at, int n) {
           const Rows<T, int32_t> gs{g, lists.idx + at, co};
           outer_fn(Rows<T, uint8_t>{x + i0 * ci, lists.row + at, ci}, gs, n, ci, co, part + int64_t(k) * ci * co);
           rows_fn(gs, lists.row + at, n, wt + int64_t(k) * co * ci, co, ci, acc.data());
-        }
+        });
         std::memcpy(gx + i0 * ci, acc.data(), sizeof(T) * nb * ci);
       }
     }
@@ -256,7 +230,9 @@ void conv_backward(const T* x, int64_t n_in, int ci, const T* g, int co, const T
 template <typename T>
 void weight_grad_any(const T* x, int64_t n_in, int ci, const T* g, int co, const int32_t* table,
                      int64_t n_out, int K, T* dw, int threads) {
-  MOS4D_WIDTHS(weight_grad, x, n_in, ci, g, co, table, n_out, K, dw, threads)
+  with_vectors(vectors<T>(co), [&](auto nv) {
+    weight_grad<T, decltype(nv)::value>(x, n_in, ci, g, co, table, n_out, K, dw, threads);
+  });
 }
 
 }  // namespace mos4d
