@@ -32,7 +32,9 @@ def leaderboard_command(
     revalidate: bool = typer.Option(False, "--revalidate",
                                     help="Run a probe of the scans of every committed cell whose code alone changed "
                                          "(not its weights, parameters or scans); identical per-scan counts make "
-                                         "it current, any difference leaves it stale for a full run (exit 1)."),
+                                         "it current, any difference leaves it stale for a full run (exit 1). "
+                                         "The committed sequences of unfinished cells (NAME.partial/) are probed "
+                                         "the same way, one by one."),
     data: Path | None = typer.Option(None, "--data", "-d", help="Override the suites' dataset root."),
     cells: str | None = typer.Option(None, "--cells", help="Run only these cells (ids or shell patterns, comma-"
                                                            "separated); the others keep what RUNS or OUT holds."),
@@ -79,9 +81,12 @@ def leaderboard_command(
         for path in done.written:
             typer.echo(str(path))
         share = f"{done.steps / done.scans:.1%} of their scans" if done.scans else "nothing to probe"
-        typer.echo(f"{len(done.current)} cell(s) revalidated, {len(done.differ)} differ; the probes stepped "
+        probed = done.sequences_current + done.sequences_differ
+        held = (f"; {len(done.sequences_current)} committed sequence(s) of unfinished cells revalidated, "
+                f"{len(done.sequences_differ)} differ") if probed else ""
+        typer.echo(f"{len(done.current)} cell(s) revalidated, {len(done.differ)} differ{held}; the probes stepped "
                    f"{done.steps} scans ({share}), {done.cpu_s:.0f} s of method CPU time")
-        raise typer.Exit(1 if done.differ else 0)
+        raise typer.Exit(1 if done.differ or done.sequences_differ else 0)
     chosen = backend if backend == "local" else make_backend(backend, address=address)
     options = {} if gather_only else {"jobs": jobs, "backend": chosen, "train_missing": train_missing,
                                       "only": [c.strip() for c in cells.split(",") if c.strip()] if cells else None,

@@ -21,7 +21,7 @@ from mos4d_bench.report.leaderboard import SCANS_SUFFIX, build, leaderboard_suit
 from mos4d_bench.results import write_json
 from mos4d_bench.suites import expand_cells, find_suite, load_suite
 from mos4d_bench.suites.cells import ran_fingerprint
-from mos4d_bench.suites.partial import restore_partial
+from mos4d_bench.suites.partial import restore_partial, revalidate_partial
 from mos4d_bench.suites.restore import Committed, write_restored
 from mos4d_bench.suites.revalidate import Outcome, revalidate_cell, verdict
 from mos4d_bench.suites.spec import Suite
@@ -33,6 +33,9 @@ class Revalidation:
 
     current: list[str] = field(default_factory=list)
     differ: list[str] = field(default_factory=list)
+    # committed sequences of unfinished cells (NAME.partial/), probed the same way
+    sequences_current: list[str] = field(default_factory=list)
+    sequences_differ: list[str] = field(default_factory=list)
     steps: int = 0  # scans the probes stepped
     scans: int = 0  # scans of the revalidated cells (what re-running them would step)
     cpu_s: float = 0.0  # method CPU time of the probes
@@ -60,6 +63,23 @@ def _restore_suite(suite: Suite, runs: Path, committed: Committed, data: str | P
                                                     "cell": cell.to_dict()})
 
 
+def _tally(result: Revalidation, name: str, outcome: Outcome, echo: Callable[[str], None], rerun: str,
+           sequence: bool = False) -> None:
+    """Count one probe into ``result`` (a cell's, or a committed ``sequence``'s) and say what it found
+    (``rerun``: the flags of the full run it needs)."""
+    result.steps, result.scans, result.cpu_s = (result.steps + outcome.steps, result.scans + outcome.of,
+                                                result.cpu_s + outcome.cpu_s)
+    current, differ = (result.sequences_current, result.sequences_differ) if sequence else (result.current,
+                                                                                            result.differ)
+    if outcome.ok:
+        current.append(name)
+        echo(f"{name}: revalidated on {outcome.scans} of {outcome.of} scans ({outcome.online_scans} online), "
+             f"{outcome.steps} steps: identical counts")
+    else:
+        differ.append(name)
+        echo(f"{name}: differs, needs a full run ({outcome.first_difference}): mos4d-bench leaderboard {rerun}")
+
+
 def revalidate(suites: list[str] | None = None, out: str | Path = "leaderboard", work: str | Path = "runs/revalidate",
                data: str | Path | None = None, suites_folder: str | Path | None = None,
                readme: str | Path | Sequence[str | Path] | None = None,
@@ -74,6 +94,10 @@ def revalidate(suites: list[str] | None = None, out: str | Path = "leaderboard",
     result = Revalidation()
     updates: dict[str, dict[str, tuple[dict[str, Any], dict[str, Any]]]] = {}
     for stem, suite in chosen.items():
+        for cell_id, sequence, outcome in revalidate_partial(suite, work / stem, out, data, work / stem, commit):
+            _tally(result, f"{stem}/{cell_id} sequence {sequence}", outcome, echo,
+                   f"--only-stale --suites {stem} --cells {cell_id} --sequences {sequence}", sequence=True)
+            updates.setdefault(stem, {})  # its table shows the sequences it holds
         committed = Committed.read(out / f"{stem}.csv", out / f"{stem}{SCANS_SUFFIX}")
         todo = [c for c in expand_cells(suite, work / stem, data, resolve=False)
                 if verdict(c, committed.rows.get(c.id), committed.counts.get(c.id),
@@ -90,20 +114,12 @@ def revalidate(suites: list[str] | None = None, out: str | Path = "leaderboard",
                                   f"the probe failed: {type(exc).__name__}: {exc}")
             record = outcome.record(cell.fingerprint["code"], commit)
             figures = {**committed.figures(cell.id), "revalidation": json.dumps(record, sort_keys=True)}
-            name = f"{stem}/{cell.id}"
-            result.steps, result.scans, result.cpu_s = (result.steps + outcome.steps, result.scans + outcome.of,
-                                                        result.cpu_s + outcome.cpu_s)
+            _tally(result, f"{stem}/{cell.id}", outcome, echo, f"--only-stale --suites {stem}")
             if outcome.ok:
                 figures.update(outcome.pose_columns or {})
                 updates.setdefault(stem, {})[cell.id] = (cell.fingerprint, figures)
-                result.current.append(name)
-                echo(f"{name}: revalidated on {outcome.scans} of {outcome.of} scans ({outcome.online_scans} online), "
-                     f"{outcome.steps} steps: identical counts")
             else:
                 updates.setdefault(stem, {})[cell.id] = (ran_fingerprint(committed.rows[cell.id]), figures)
-                result.differ.append(name)
-                echo(f"{name}: differs, needs a full run ({outcome.first_difference}): "
-                     f"mos4d-bench leaderboard --only-stale --suites {stem}")
     if not updates:
         return result
     with tempfile.TemporaryDirectory(prefix="mos4d-bench-revalidate-") as scratch:

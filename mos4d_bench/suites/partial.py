@@ -9,22 +9,32 @@ the sequences whose fingerprint and parameters are current into its run folder
 (:func:`restore_partial`, by ``leaderboard --only-stale``) and runs only the rest, all of them or a
 ``--sequences`` share. One file per sequence: machines that each commit their own share merge without
 conflicts in these files.
+
+A sequence whose code alone moved (its weights, inputs, parameters and scans did not) is probed like a
+committed row (:func:`revalidate_partial`, by ``leaderboard --revalidate``): identical per-scan counts on
+the probe give its file today's fingerprint, so that a kernel's refactor does not cost hours of shares.
 """
 
 from __future__ import annotations
 
 import gzip
+import io
 import json
 import shutil
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
+
+import pandas as pd
 
 from mos4d_bench.results import read_json, to_jsonable, write_json
 from mos4d_bench.suites.cells import PARTIAL, sequence_dir, sequence_finished, shown_params
 from mos4d_bench.suites.files import expand_cells, slug
+from mos4d_bench.suites.intervals import counts_of
 from mos4d_bench.suites.maps import UNITS
 from mos4d_bench.suites.restore import comparable
-from mos4d_bench.suites.spec import Suite
+from mos4d_bench.suites.revalidate import Outcome, revalidate_cell
+from mos4d_bench.suites.spec import Cell, Suite
 
 SUFFIX = ".partial"  # OUT/NAME.partial/
 
@@ -110,3 +120,58 @@ def restore_partial(suite: Suite, runs: str | Path, out: str | Path, data: str |
                                               "restored": {"from": str(path)}})  # last: it marks the sequence done
             restored += 1
     return restored
+
+
+def _read(path: Path) -> dict[str, Any]:
+    return json.loads(gzip.decompress(path.read_bytes()))
+
+
+def _code_alone_moved(record: dict[str, Any], cell: Cell) -> bool:
+    """The committed sequence ran under other code, with today's weights, inputs and parameters, and no
+    probe under today's code has failed on it yet."""
+    then, now = record.get("fingerprint") or {}, cell.fingerprint
+    if then.get("sha256") == now["sha256"] or then.get("code") in (None, now["code"]):
+        return False
+    if any((then.get(k) or []) != (now.get(k) or []) for k in ("weights", "folders")):
+        return False
+    if then.get("maps") != now.get("maps"):
+        return False
+    if comparable(record.get("params")) != comparable(cell.params):
+        return False
+    last = record.get("revalidation") or {}
+    return not (last.get("ok") is False and last.get("code") == now["code"])
+
+
+def revalidate_partial(suite: Suite, runs: str | Path, out: str | Path, data: str | Path | None, work: str | Path,
+                       commit: str) -> list[tuple[str, str, Outcome]]:
+    """Probe every committed sequence of ``suite``'s ledger whose code alone moved (:mod:`~mos4d_bench.suites.
+    revalidate`, the sequence as a cell of its own); identical counts write today's fingerprint into its file,
+    a difference records the probe there (the sequence runs again). Map-scored cells are not probed: per-scan
+    counts cannot check their map units. Returns ``(cell id, sequence, outcome)`` for each probe."""
+    folder = ledger_dir(out, suite.stem)
+    if not folder.is_dir():
+        return []
+    probed: list[tuple[str, str, Outcome]] = []
+    built: dict[str, Cell] | None = None
+    for cell in expand_cells(suite, runs, data, resolve=False):
+        if cell.maps is not None:
+            continue
+        for name in cell.sequences:
+            path = _entry_path(folder, cell.id, name)
+            if not path.is_file() or not _code_alone_moved(record := _read(path), cell):
+                continue
+            if built is None:  # builds a synthetic world if needed, once
+                built = {c.id: c for c in expand_cells(suite, runs, data)}
+            full = built[cell.id]
+            one = replace(full, dataset=replace(full.dataset, sequences=[name]))
+            counts = counts_of(pd.read_csv(io.StringIO(record["per_scan"])), name)
+            try:
+                outcome = revalidate_cell(one, counts, work)
+            except Exception as exc:  # noqa: BLE001 - a probe that cannot run tells nothing: the sequence runs again
+                outcome = Outcome(False, 0, 0, len(counts), 0, 0.0, f"the probe failed: {type(exc).__name__}: {exc}")
+            revised = {**record, "revalidation": outcome.record(cell.fingerprint["code"], commit)}
+            if outcome.ok:
+                revised["fingerprint"] = cell.fingerprint
+            _write_gz(path, revised)
+            probed.append((cell.id, name, outcome))
+    return probed

@@ -155,3 +155,41 @@ def test_changed_weights_or_parameters_ask_for_a_re_run_not_a_revalidation(toy):
     assert "static: re-run (its weights or input folders changed" in said
     assert "toy_lift=1.0: re-run (its parameters changed" in said
     assert "--only-stale --suites toy-revalidate" in said
+
+
+def test_committed_sequences_of_an_unfinished_cell_are_probed_not_run_again(toy):
+    cli, write_method, out = toy
+    whole = pd.read_csv(out / "toy-revalidate.csv").set_index("cell")
+    runs = out.parent
+    code, said, _ = cli("--runs", str(runs / "runs-share"), "--sequences", "00")  # a share: the cells are partial
+    assert code == 0, said
+    ledger = out / "toy-revalidate.partial"
+    assert len(list(ledger.rglob("*.json.gz"))) == 3
+    write_method(0.3, helper="\n\ndef unused_helper():\n    return 1\n")  # code moved, behaviour did not
+    code, said, ran = cli("--revalidate")
+    assert code == 0, said
+    assert ran == [] and said.count("sequence 00: revalidated on") == 2  # the toy cells; static's code did not move
+    assert "2 committed sequence(s) of unfinished cells revalidated, 0 differ" in said
+    # A fresh clone takes 00 back under the new code and runs 01 only; the rows equal one full run's.
+    code, said, _ = cli("--only-stale", "--runs", str(runs / "runs-rest"), "--sequences", "01")
+    assert code == 0, said
+    assert "3 finished sequence(s) of unfinished cells taken from the committed" in said
+    table = pd.read_csv(out / "toy-revalidate.csv").set_index("cell")
+    assert set(table["status"]) == {"ok"} and not ledger.exists()
+    for col in ("iou_final", "iou_online", "n_scans"):
+        assert table[col].equals(whole.loc[table.index, col]), col
+
+
+def test_a_committed_sequence_whose_counts_moved_runs_again(toy):
+    cli, write_method, out = toy
+    runs = out.parent
+    assert cli("--runs", str(runs / "runs-share"), "--sequences", "00")[0] == 0
+    write_method(0.2)  # other scores
+    code, said, _ = cli("--revalidate")
+    assert code == 1
+    assert said.count("sequence 00: differs, needs a full run (sequence 00 scan ") == 2
+    assert "--only-stale --suites toy-revalidate --cells toy_lift=0.5 --sequences 00" in said
+    assert "sequence 00" not in cli("--revalidate")[1]  # not probed again under the same code
+    code, said, _ = cli("--only-stale", "--runs", str(runs / "runs-rest"), "--sequences", "00")
+    assert code == 0, said
+    assert "1 finished sequence(s) of unfinished cells taken from the committed" in said  # static's only
