@@ -79,9 +79,23 @@ def _strip_docstrings(tree: ast.AST) -> ast.AST:
     return tree
 
 
+def canonical(node: Any) -> str:
+    """A syntax tree as text that every supported Python (3.10 on) writes alike: node types and their
+    fields, leaving out the empty ones. ``ast.dump`` does not: 3.12 adds ``type_params=[]`` to every
+    function and class, 3.13 leaves out empty fields, so its digest moved every fingerprint (and made
+    every committed table stale) on another Python than the one the table was run with."""
+    if isinstance(node, ast.AST):
+        fields = [f"{name}={canonical(value)}" for name, value in ast.iter_fields(node)
+                  if value is not None and value != []]
+        return f"{type(node).__name__}({', '.join(fields)})"
+    if isinstance(node, list):
+        return "[" + ", ".join(canonical(item) for item in node) + "]"
+    return repr(node)
+
+
 @cache
 def _file_digest(path: str, mtime_ns: int) -> str:
-    return hashlib.sha256(ast.dump(_strip_docstrings(_tree(path))).encode()).hexdigest()
+    return hashlib.sha256(canonical(_strip_docstrings(_tree(path))).encode()).hexdigest()
 
 
 def _imports(module: str, path: str, own: tuple[str, ...] = PROJECT) -> set[str]:

@@ -60,3 +60,42 @@ def test_a_memo_is_kept_apart_per_code_fingerprint(tmp_path, monkeypatch):
     with pytest.raises(RuntimeError, match="stop here"):
         cells.run_sequence(changed, "00")
     assert received[-1]["cache"] == new
+
+
+# A source with what Python versions parse differently (3.12: type_params on every function and class;
+# 3.13: ast.dump leaves out empty fields): its digest was computed on Pythons 3.10-3.13 alike.
+PINNED_SOURCE = '''
+"""A module."""
+from __future__ import annotations
+
+import numpy as np
+
+
+class Filter:
+    """Log-odds fusion."""
+
+    prior: float = 0.5
+
+    def update(self, p: np.ndarray, *, clip: float = 1e-6) -> np.ndarray:
+        p = np.clip(p, clip, 1 - clip)
+        return np.log(p / (1 - p)) - np.log(self.prior / (1 - self.prior))
+
+
+async def ticks(n):
+    for i in range(n):
+        yield f"{i:>4d} {n!r}"
+'''
+PINNED_DIGEST = "c6c317c10f4def4528402046e2011292ba311501bf42c2211bd4a5bfec2b89a8"
+
+
+def test_a_code_fingerprint_does_not_depend_on_the_python_running_it(tmp_path):
+    from mos4d_bench import fingerprint
+
+    path = tmp_path / "filter.py"
+    path.write_text(PINNED_SOURCE)
+    assert fingerprint._file_digest(str(path), path.stat().st_mtime_ns) == PINNED_DIGEST
+    # docstrings and comments are not code; a changed constant is
+    path.write_text(PINNED_SOURCE.replace('"""Log-odds fusion."""', "# fusion").replace("# fusion", ""))
+    assert fingerprint._file_digest(str(path), path.stat().st_mtime_ns + 1) == PINNED_DIGEST
+    path.write_text(PINNED_SOURCE.replace("0.5", "0.25"))
+    assert fingerprint._file_digest(str(path), path.stat().st_mtime_ns + 2) != PINNED_DIGEST
