@@ -21,6 +21,7 @@ from mos4d_bench.report.leaderboard import SCANS_SUFFIX, build, leaderboard_suit
 from mos4d_bench.results import write_json
 from mos4d_bench.suites import expand_cells, find_suite, load_suite
 from mos4d_bench.suites.cells import ran_fingerprint
+from mos4d_bench.suites.census import CENSUS_SUFFIX, census_current, suite_census
 from mos4d_bench.suites.partial import restore_partial, revalidate_partial
 from mos4d_bench.suites.restore import Committed, write_restored
 from mos4d_bench.suites.revalidate import Outcome, revalidate_cell, verdict
@@ -84,8 +85,10 @@ def revalidate(suites: list[str] | None = None, out: str | Path = "leaderboard",
                data: str | Path | None = None, suites_folder: str | Path | None = None,
                readme: str | Path | Sequence[str | Path] | None = None,
                echo: Callable[[str], None] = print) -> Revalidation:
-    """Probe the cells of the chosen suites (default: the default leaderboard's) whose code alone moved;
-    write the tables of the suites where something was probed. Probes are kept in ``work`` (resumable)."""
+    """Probe the cells of the chosen suites (default: the default leaderboard's) whose code alone moved, and
+    the committed sequences of their unfinished cells; count again a label census that other code counted;
+    write the tables of the suites where something was probed or counted. Probes are kept in ``work``
+    (resumable)."""
     out, work = Path(out), Path(work)
     folder = Path(suites_folder) if suites_folder else None
     defaults = leaderboard_suites(folder)
@@ -120,6 +123,11 @@ def revalidate(suites: list[str] | None = None, out: str | Path = "leaderboard",
                 updates.setdefault(stem, {})[cell.id] = (cell.fingerprint, figures)
             else:
                 updates.setdefault(stem, {})[cell.id] = (ran_fingerprint(committed.rows[cell.id]), figures)
+    for stem, suite in chosen.items():  # a census counted by other code: counted again, as --only-stale would
+        census = out / f"{stem}{CENSUS_SUFFIX}"
+        if (out / f"{stem}.csv").is_file() and census_current(suite, census) is not None \
+                and suite_census(suite, census, data, on_note=echo) is not None:
+            updates.setdefault(stem, {})
     if not updates:
         return result
     with tempfile.TemporaryDirectory(prefix="mos4d-bench-revalidate-") as scratch:

@@ -193,3 +193,18 @@ def test_a_committed_sequence_whose_counts_moved_runs_again(toy):
     code, said, _ = cli("--only-stale", "--runs", str(runs / "runs-rest"), "--sequences", "00")
     assert code == 0, said
     assert "1 finished sequence(s) of unfinished cells taken from the committed" in said  # static's only
+
+
+def test_a_census_counted_by_other_code_is_counted_again_by_the_revalidation(toy):
+    cli, write_method, out = toy
+    census = out / "toy-revalidate.census.csv.gz"
+    assert census.is_file() and "fp_static_share" in (out / "toy-revalidate.md").read_text()
+    census.unlink()  # as after a change to the counting code: the committed census is not current
+    code, said, _ = cli("--check")
+    assert code == 1 and "toy-revalidate: recount (no label census" in said
+    write_method(0.3, helper="\n\ndef unused_helper():\n    return 1\n")
+    code, said, ran = cli("--revalidate")
+    assert code == 0 and ran == [], said
+    assert census.is_file() and "label census of 28 scans counted from the data" in said
+    assert "fp_static_share" in (out / "toy-revalidate.md").read_text()  # the table keeps its false alarms
+    assert cli("--check")[0] == 0
