@@ -24,7 +24,7 @@ from mos4d_bench.suites.cells import ran_fingerprint
 from mos4d_bench.suites.census import CENSUS_SUFFIX, census_current, suite_census
 from mos4d_bench.suites.partial import restore_partial, revalidate_partial
 from mos4d_bench.suites.restore import Committed, write_restored
-from mos4d_bench.suites.revalidate import Outcome, revalidate_cell, verdict
+from mos4d_bench.suites.revalidate import Outcome, probe_cell, verdict
 from mos4d_bench.suites.spec import Suite
 
 
@@ -110,11 +110,7 @@ def revalidate(suites: list[str] | None = None, out: str | Path = "leaderboard",
         by_id = {c.id: c for c in expand_cells(suite, work / stem, data)}  # builds a synthetic world if needed
         for listed in todo:
             cell = by_id[listed.id]
-            try:
-                outcome = revalidate_cell(cell, committed.counts[cell.id], work / stem)
-            except Exception as exc:  # a probe that cannot run tells nothing: the cell needs its full run
-                outcome = Outcome(False, 0, 0, len(committed.counts[cell.id]), 0, 0.0,
-                                  f"the probe failed: {type(exc).__name__}: {exc}")
+            outcome = probe_cell(cell, committed.counts[cell.id], work / stem)
             record = outcome.record(cell.fingerprint["code"], commit)
             figures = {**committed.figures(cell.id), "revalidation": json.dumps(record, sort_keys=True)}
             _tally(result, f"{stem}/{cell.id}", outcome, echo, f"--only-stale --suites {stem}")

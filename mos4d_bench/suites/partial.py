@@ -33,7 +33,7 @@ from mos4d_bench.suites.files import expand_cells, slug
 from mos4d_bench.suites.intervals import counts_of
 from mos4d_bench.suites.maps import UNITS
 from mos4d_bench.suites.restore import comparable
-from mos4d_bench.suites.revalidate import Outcome, revalidate_cell
+from mos4d_bench.suites.revalidate import Outcome, moved_beyond_code, probe_cell
 from mos4d_bench.suites.spec import Cell, Suite
 
 SUFFIX = ".partial"  # OUT/NAME.partial/
@@ -53,6 +53,10 @@ def _write_gz(path: Path, record: dict[str, Any]) -> None:
     data = gzip.compress(json.dumps(to_jsonable(record), sort_keys=True).encode(), mtime=0)
     if not (path.is_file() and path.read_bytes() == data):
         path.write_bytes(data)
+
+
+def _read(path: Path) -> dict[str, Any]:
+    return json.loads(gzip.decompress(path.read_bytes()))
 
 
 def write_partial(suite: Suite, board_status: dict[str, str], runs: str | Path, out: str | Path) -> int:
@@ -105,7 +109,7 @@ def restore_partial(suite: Suite, runs: str | Path, out: str | Path, data: str |
             path = _entry_path(folder, cell.id, name)
             if not path.is_file() or sequence_finished(cell, name):
                 continue
-            record = json.loads(gzip.decompress(path.read_bytes()))
+            record = _read(path)
             if record.get("fingerprint", {}).get("sha256") != cell.fingerprint["sha256"] \
                     or comparable(record.get("params")) != comparable(cell.params):
                 continue  # made by other code, weights or settings: the sequence runs again
@@ -122,24 +126,13 @@ def restore_partial(suite: Suite, runs: str | Path, out: str | Path, data: str |
     return restored
 
 
-def _read(path: Path) -> dict[str, Any]:
-    return json.loads(gzip.decompress(path.read_bytes()))
-
-
 def _code_alone_moved(record: dict[str, Any], cell: Cell) -> bool:
     """The committed sequence ran under other code, with today's weights, inputs and parameters, and no
     probe under today's code has failed on it yet."""
     then, now = record.get("fingerprint") or {}, cell.fingerprint
     if then.get("sha256") == now["sha256"] or then.get("code") in (None, now["code"]):
         return False
-    if any((then.get(k) or []) != (now.get(k) or []) for k in ("weights", "folders")):
-        return False
-    if then.get("maps") != now.get("maps"):
-        return False
-    if comparable(record.get("params")) != comparable(cell.params):
-        return False
-    last = record.get("revalidation") or {}
-    return not (last.get("ok") is False and last.get("code") == now["code"])
+    return moved_beyond_code(then, record.get("params"), record.get("revalidation"), cell) is None
 
 
 def revalidate_partial(suite: Suite, runs: str | Path, out: str | Path, data: str | Path | None, work: str | Path,
@@ -165,10 +158,7 @@ def revalidate_partial(suite: Suite, runs: str | Path, out: str | Path, data: st
             full = built[cell.id]
             one = replace(full, dataset=replace(full.dataset, sequences=[name]))
             counts = counts_of(pd.read_csv(io.StringIO(record["per_scan"])), name)
-            try:
-                outcome = revalidate_cell(one, counts, work)
-            except Exception as exc:  # noqa: BLE001 - a probe that cannot run tells nothing: the sequence runs again
-                outcome = Outcome(False, 0, 0, len(counts), 0, 0.0, f"the probe failed: {type(exc).__name__}: {exc}")
+            outcome = probe_cell(one, counts, work)
             revised = {**record, "revalidation": outcome.record(cell.fingerprint["code"], commit)}
             if outcome.ok:
                 revised["fingerprint"] = cell.fingerprint

@@ -28,7 +28,7 @@ from typing import Any
 import pandas as pd
 
 from mos4d_bench.results import read_json, write_json
-from mos4d_bench.suites.cells import PARTIAL
+from mos4d_bench.suites.cells import PARTIAL, ran_fingerprint
 from mos4d_bench.suites.files import slug
 from mos4d_bench.suites.identity import method_params, same_config
 from mos4d_bench.suites.intervals import COUNT_COLUMNS, EXACT_COLUMNS, counts_of
@@ -71,6 +71,32 @@ def same_scans(cell: Cell, counts: pd.DataFrame | None, n_scans: Any) -> bool:
         return False
 
 
+def moved_beyond_code(then: dict[str, Any], params: Any, last: Any, cell: Cell) -> str | None:
+    """Why a run made under fingerprint ``then`` with ``params`` (``last``: the record of its latest probe)
+    cannot be revalidated by probe under ``cell``'s current fingerprint; None when its code alone moved.
+    Shared by committed rows (:func:`verdict`) and committed sequences of unfinished cells (``partial``)."""
+    now = cell.fingerprint
+    if then.get("maps") != now.get("maps"):  # the map evaluation: a probe of per-scan counts cannot check it
+        return "its map evaluation (code or [maps] settings) changed"
+    if any((then.get(k) or []) != (now.get(k) or []) for k in ("weights", "folders")):
+        return "its weights or input folders changed"
+    if comparable(params or {}) != comparable(cell.params):
+        return "its parameters changed"
+    last = last if isinstance(last, dict) else {}
+    if last.get("ok") is False and last.get("code") == now["code"]:
+        return f"its revalidation failed: {last.get('first_difference')}"
+    return None
+
+
+def probe_cell(cell: Cell, counts: pd.DataFrame, work: str | Path) -> Outcome:
+    """:func:`revalidate_cell`, with a probe that cannot run (an error of the method or its data) as a failed
+    one: it tells nothing, so what it probed runs again in full."""
+    try:
+        return revalidate_cell(cell, counts, work)
+    except Exception as exc:  # noqa: BLE001 - any failure means "not shown identical"
+        return Outcome(False, 0, 0, len(counts), 0, 0.0, f"the probe failed: {type(exc).__name__}: {exc}")
+
+
 def verdict(cell: Cell, row: dict[str, Any] | None, counts: pd.DataFrame | None,
             units: pd.DataFrame | None = None) -> Verdict:
     """What the committed ``row`` (and its per-scan ``counts``, a map-scored cell's ``units``) of ``cell``
@@ -91,19 +117,12 @@ def verdict(cell: Cell, row: dict[str, Any] | None, counts: pd.DataFrame | None,
         return Verdict("re-run", "the table has no map units for it (NAME.maps.csv.gz)")
     if status == "ok" and str(row.get("ran_fingerprint")) == now["sha256"]:
         return Verdict("current")
-    inputs = _json(row.get("ran_inputs"))
-    if not isinstance(row.get("ran_code"), str) or inputs is None:
+    then = ran_fingerprint(row)
+    if "code" not in then:
         return Verdict("re-run", "the row does not record which part of its fingerprint it ran with")
-    if inputs.get("maps") != now.get("maps"):  # the map evaluation: a probe of per-scan counts cannot check it
-        return Verdict("re-run", "its map evaluation (code or [maps] settings) changed")
-    if inputs != {"weights": now.get("weights") or [], "folders": now.get("folders") or [],
-                  **({"maps": now["maps"]} if now.get("maps") else {})}:
-        return Verdict("re-run", "its weights or input folders changed")
-    if comparable(_json(row.get("params")) or {}) != comparable(cell.params):
-        return Verdict("re-run", "its parameters changed")
-    record = _json(row.get("revalidation")) or {}
-    if record.get("ok") is False and record.get("code") == now["code"]:
-        return Verdict("re-run", f"its revalidation failed: {record.get('first_difference')}")
+    moved = moved_beyond_code(then, _json(row.get("params")), _json(row.get("revalidation")), cell)
+    if moved:
+        return Verdict("re-run", moved)
     if not same_scans(cell, counts, row.get("n_scans")):
         return Verdict("re-run", "its scans changed (or the table has no per-scan counts for it)")
     if row["ran_code"] == now["code"]:  # e.g. a stale row whose run predates its code's last change
