@@ -55,12 +55,23 @@ def sequence_dir(cell: Cell, name: str) -> Path:
 
 
 def sequence_finished(cell: Cell, name: str) -> bool:
-    """True when the sequence's summary exists and was made from this very cell config."""
+    """True when the sequence's summary exists and was made from this very cell config, whichever other
+    sequences the cell listed then: a sequence's run reads that sequence alone (the method is reset for
+    it), so a split that grows (a suite's ``sequences`` extended) runs only its new sequences."""
     path = sequence_dir(cell, name) / "summary.json"
     try:
-        return path.is_file() and same_config(read_json(path).get("cell", {}), cell.to_dict())
+        return path.is_file() and same_config(_one_sequence(read_json(path).get("cell", {})),
+                                              _one_sequence(cell.to_dict()))
     except (OSError, ValueError):
         return False
+
+
+def _one_sequence(config: dict[str, Any]) -> dict[str, Any]:
+    """A cell config without its list of sequences (what one of its sequences' results do not depend on)."""
+    dataset = config.get("dataset")
+    if not isinstance(dataset, dict):
+        return config
+    return {**config, "dataset": {k: v for k, v in dataset.items() if k != "sequences"}}
 
 
 def check_models(cell: Cell) -> None:

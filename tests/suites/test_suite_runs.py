@@ -214,3 +214,32 @@ def test_a_process_pool_runs_every_sequence_as_a_task_and_gives_the_in_process_r
     again = run_suite(suite, tmp_path / "pool", jobs=2).sort_values("cell").reset_index(drop=True)
     assert again[same].equals(pool[same]) and (cell / "seq_01" / "summary.json").is_file()
     assert (cell / "seq_00" / "summary.json").stat().st_mtime_ns == kept
+
+
+def test_a_split_that_grows_runs_only_its_new_sequences(tmp_path):
+    # A suite whose `sequences` are extended (a test split grown for narrower intervals) keeps the
+    # finished sequences of every cell: they read their own sequence only. The cell is summed again.
+    root = tmp_path / "data"
+    write_toy_sequence(root, "00", n_scans=5, n_points=300)
+    write_toy_sequence(root, "01", n_scans=4, n_points=250, seed=4)
+
+    def suite(sequences, root=root):
+        return parse_suite({"name": "grow", "version": 1, "dataset": {"root": str(root), "sequences": sequences},
+                            "evaluation": {"max_range": 40.0},
+                            "methods": [{"name": "oracle"}, {"name": "random", "params": {"seed": 1, "p": 0.3}}]})
+
+    same = ["cell", "iou_final", "iou_online", "precision", "recall", "n_scans", "status"]
+    first = run_suite(suite(["00"]), tmp_path / "out").set_index("cell")
+    assert (first["n_scans"] == 5).all()
+    kept = {c: (tmp_path / "out" / c / "seq_00" / "summary.json").stat().st_mtime_ns for c in first.index}
+    grown = run_suite(suite(["00", "01"]), tmp_path / "out").sort_values("cell").reset_index(drop=True)
+    fresh = run_suite(suite(["00", "01"]), tmp_path / "fresh").sort_values("cell").reset_index(drop=True)
+    assert grown[same].equals(fresh[same]) and (grown["n_scans"] == 9).all()
+    for cell, mtime in kept.items():  # 00 was not run again; 01 was
+        assert (tmp_path / "out" / cell / "seq_00" / "summary.json").stat().st_mtime_ns == mtime
+        assert (tmp_path / "out" / cell / "seq_01" / "summary.json").is_file()
+    # Other settings still count: a sequence of another range or another data root runs again.
+    other = parse_suite({"name": "grow", "version": 1, "dataset": {"root": str(root), "sequences": ["00", "01"]},
+                         "evaluation": {"max_range": 20.0}, "methods": [{"name": "oracle"}]})
+    run_suite(other, tmp_path / "out")
+    assert (tmp_path / "out" / "oracle" / "seq_00" / "summary.json").stat().st_mtime_ns != kept["oracle"]
