@@ -56,8 +56,9 @@ def sequence_dir(cell: Cell, name: str) -> Path:
 
 def sequence_finished(cell: Cell, name: str) -> bool:
     """True when the sequence's summary exists and was made from this very cell config, whichever other
-    sequences the cell listed then: a sequence's run reads that sequence alone (the method is reset for
-    it), so a split that grows (a suite's ``sequences`` extended) runs only its new sequences."""
+    sequences the cell listed then and whichever suite it was in: a sequence's run reads that sequence
+    alone (the method is reset for it), so a split that grows (a suite's ``sequences`` extended, or a
+    new version of it whose run folder was given the old one's sequences) runs only its new sequences."""
     path = sequence_dir(cell, name) / "summary.json"
     try:
         return path.is_file() and same_config(_one_sequence(read_json(path).get("cell", {})),
@@ -67,7 +68,9 @@ def sequence_finished(cell: Cell, name: str) -> bool:
 
 
 def _one_sequence(config: dict[str, Any]) -> dict[str, Any]:
-    """A cell config without its list of sequences (what one of its sequences' results do not depend on)."""
+    """A cell config without its list of sequences and its suite (what one sequence's results do not
+    depend on)."""
+    config = {k: v for k, v in config.items() if k != "suite"}
     dataset = config.get("dataset")
     if not isinstance(dataset, dict):
         return config

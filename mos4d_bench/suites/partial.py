@@ -77,11 +77,12 @@ def write_partial(suite: Suite, board_status: dict[str, str], runs: str | Path, 
                 continue
             seq = sequence_dir(cell, name)
             summary = read_json(seq / "summary.json")
-            if summary.get("restored"):  # taken from this very ledger: its file is there already
+            path = _entry_path(folder, cell.id, name)
+            if summary.get("restored") and path.is_file():  # taken from this very ledger: its file is there
                 continue
-            summary = {k: v for k, v in summary.items() if k != "cell"}
+            summary = {k: v for k, v in summary.items() if k not in ("cell", "restored")}
             units = {"map_units": (seq / UNITS).read_text()} if cell.maps else {}  # a map-scored cell's units
-            _write_gz(_entry_path(folder, cell.id, name),
+            _write_gz(path,
                       {"cell": cell.id, "sequence": name, "fingerprint": cell.fingerprint,
                        "params": shown_params(cell.params), "summary": summary,
                        "per_scan": (seq / "per_scan.csv").read_text(), **units})

@@ -223,8 +223,8 @@ def test_a_split_that_grows_runs_only_its_new_sequences(tmp_path):
     write_toy_sequence(root, "00", n_scans=5, n_points=300)
     write_toy_sequence(root, "01", n_scans=4, n_points=250, seed=4)
 
-    def suite(sequences, root=root):
-        return parse_suite({"name": "grow", "version": 1, "dataset": {"root": str(root), "sequences": sequences},
+    def suite(sequences, version=1):
+        return parse_suite({"name": "grow", "version": version, "dataset": {"root": str(root), "sequences": sequences},
                             "evaluation": {"max_range": 40.0},
                             "methods": [{"name": "oracle"}, {"name": "random", "params": {"seed": 1, "p": 0.3}}]})
 
@@ -238,6 +238,12 @@ def test_a_split_that_grows_runs_only_its_new_sequences(tmp_path):
     for cell, mtime in kept.items():  # 00 was not run again; 01 was
         assert (tmp_path / "out" / cell / "seq_00" / "summary.json").stat().st_mtime_ns == mtime
         assert (tmp_path / "out" / cell / "seq_01" / "summary.json").is_file()
+    # A new version of the suite given the old run folder's sequences runs only what is new to it.
+    import shutil
+    shutil.copytree(tmp_path / "out", tmp_path / "v2")
+    again = run_suite(suite(["00", "01"], version=2), tmp_path / "v2").sort_values("cell").reset_index(drop=True)
+    assert again[same].equals(fresh[same])
+    assert (tmp_path / "v2" / "oracle" / "seq_00" / "summary.json").stat().st_mtime_ns == kept["oracle"]
     # Other settings still count: a sequence of another range or another data root runs again.
     other = parse_suite({"name": "grow", "version": 1, "dataset": {"root": str(root), "sequences": ["00", "01"]},
                          "evaluation": {"max_range": 20.0}, "methods": [{"name": "oracle"}]})
