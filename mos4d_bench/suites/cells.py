@@ -29,7 +29,7 @@ from mos4d_bench.scoring.census import CensusCapture
 from mos4d_bench.scoring.submission import write_submission_zip
 from mos4d_bench.suites import maps as map_units
 from mos4d_bench.suites.files import slug
-from mos4d_bench.suites.identity import cell_state, method_params, same_config
+from mos4d_bench.suites.identity import IGNORED, cell_state, method_params, same_config
 from mos4d_bench.suites.models import missing_models, shown_path
 from mos4d_bench.suites.restore import RESTORED_COUNTS
 from mos4d_bench.suites.spec import Cell
@@ -62,15 +62,13 @@ def sequence_finished(cell: Cell, name: str) -> bool:
     path = sequence_dir(cell, name) / "summary.json"
     try:
         return path.is_file() and same_config(_one_sequence(read_json(path).get("cell", {})),
-                                              _one_sequence(cell.to_dict()))
+                                              _one_sequence(cell.to_dict()), IGNORED + ("suite",))
     except (OSError, ValueError):
         return False
 
 
 def _one_sequence(config: dict[str, Any]) -> dict[str, Any]:
-    """A cell config without its list of sequences and its suite (what one sequence's results do not
-    depend on)."""
-    config = {k: v for k, v in config.items() if k != "suite"}
+    """A cell config without its list of sequences (what one sequence's results do not depend on)."""
     dataset = config.get("dataset")
     if not isinstance(dataset, dict):
         return config
