@@ -30,7 +30,7 @@ from mos4d_bench.scoring.submission import write_submission_zip
 from mos4d_bench.suites import maps as map_units
 from mos4d_bench.suites.files import slug
 from mos4d_bench.suites.identity import IGNORED, cell_state, method_params, same_config
-from mos4d_bench.suites.models import missing_models, shown_path
+from mos4d_bench.suites.models import OUT_REF, missing_models, shown_path
 from mos4d_bench.suites.restore import RESTORED_COUNTS
 from mos4d_bench.suites.spec import Cell
 
@@ -218,19 +218,26 @@ def ran_fingerprint(row: dict[str, Any]) -> dict[str, Any]:
     return fingerprint
 
 
-def shown_params(value: Any) -> Any:
-    """Parameters as a table shows them: absolute paths inside the working directory made relative (a
-    table travels between checkouts; restoring compares paths by file name, the fingerprint by content)."""
+def shown_params(value: Any, out: str | Path | None = None) -> Any:
+    """Parameters as a table shows them: a path made from the suite's output folder ``out`` spelled
+    ``{out}/...`` as the suite file does (the same on every machine and in every scratch run, e.g. a
+    revalidation's), other absolute paths inside the working directory made relative (a table travels
+    between checkouts; restoring compares paths by file name, the fingerprint by content)."""
     if isinstance(value, dict):
-        return {k: shown_params(v) for k, v in value.items()}
+        return {k: shown_params(v, out) for k, v in value.items()}
     if isinstance(value, list):
-        return [shown_params(v) for v in value]
-    return shown_path(value) if isinstance(value, str) and value.startswith("/") else value
+        return [shown_params(v, out) for v in value]
+    if not isinstance(value, str):
+        return value
+    if out is not None and (value == str(out) or value.startswith(f"{out}/")):
+        return OUT_REF + value[len(str(out)):]
+    return shown_path(value) if value.startswith("/") else value
 
 
 def cell_row(cell: Cell) -> dict[str, Any]:
     """The cell's leaderboard row, from its summary or its error record."""
-    base = {"cell": cell.id, "method": cell.method, "params": json.dumps(shown_params(cell.params), sort_keys=True),
+    params = json.dumps(shown_params(cell.params, cell.folder.parent), sort_keys=True)
+    base = {"cell": cell.id, "method": cell.method, "params": params,
             "role": cell.role, "fingerprint": cell.fingerprint.get("sha256")}
     cell_dir = cell.folder
     state, s = cell_state(cell)

@@ -84,7 +84,7 @@ def write_partial(suite: Suite, board_status: dict[str, str], runs: str | Path, 
             units = {"map_units": (seq / UNITS).read_text()} if cell.maps else {}  # a map-scored cell's units
             _write_gz(path,
                       {"cell": cell.id, "sequence": name, "fingerprint": cell.fingerprint,
-                       "params": shown_params(cell.params), "summary": summary,
+                       "params": shown_params(cell.params, cell.folder.parent), "summary": summary,
                        "per_scan": (seq / "per_scan.csv").read_text(), **units})
     if not folder.is_dir():
         return 0

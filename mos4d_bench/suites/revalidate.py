@@ -125,7 +125,7 @@ def verdict(cell: Cell, row: dict[str, Any] | None, counts: pd.DataFrame | None,
         return Verdict("re-run", moved)
     if not same_scans(cell, counts, row.get("n_scans")):
         return Verdict("re-run", "its scans changed (or the table has no per-scan counts for it)")
-    if row["ran_code"] == now["code"]:  # e.g. a stale row whose run predates its code's last change
+    if then["code"] == now["code"]:  # e.g. a stale row whose run predates its code's last change
         return Verdict("re-run", "the row is stale under the code it records")
     return Verdict("revalidate", "its code changed, its weights, parameters and scans did not")
 
