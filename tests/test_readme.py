@@ -145,8 +145,8 @@ def test_tables_copied_from_leaderboard_equal_their_source(page):
 
 def test_readme_copies_table_one_and_the_claims():
     copied = check_copies(REPO / "README.md")
-    assert {"synthetic-benchmark-large-v1.md", "claims.md"} <= set(copied), \
-        f"README.md copies {copied}; expected Table I (synthetic-benchmark-large-v1.md) and the claims (claims.md)"
+    assert {"synthetic-benchmark-large-v2.md", "claims.md"} <= set(copied), \
+        f"README.md copies {copied}; expected Table I (synthetic-benchmark-large-v2.md) and the claims (claims.md)"
 
 
 def test_copies_in_docs_use_links_that_climb_out_of_docs(tmp_path):

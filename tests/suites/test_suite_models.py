@@ -248,6 +248,16 @@ def test_every_repository_suite_loads_and_expands(tmp_path):
     assert option["--azimuth"] == "0" and PRESETS["default"]["azimuth"] is None  # both: the sensor's native count
     assert command[command.index("simulate") + 1] == load_suite(
         REPO / "suites" / "synthetic-benchmark-large-v1.toml").dataset.root
+    # Table I now: v1's very cells grown to 72 sequences, its data the same command over 11-82
+    grown = counts["synthetic-benchmark-large-v2"]
+    assert [(c.id, c.params) for c in grown] == [(c.id, c.params) for c in large]
+    assert grown[0].sequences == [f"{i:02d}" for i in range(11, 83)] and grown[0].dataset.root == large[0].dataset.root
+    text = (REPO / "suites" / "synthetic-benchmark-large-v2.toml").read_text()
+    command = next(line for line in text.splitlines() if "mos4d-bench simulate" in line).split()
+    assert sequence_ids(dict(zip(command, command[1:]))["--sequences"]) == grown[0].sequences
+    reports = {name: load_suite(REPO / "suites" / f"{name}.toml").report
+               for name in ("synthetic-benchmark-large-v1", "synthetic-benchmark-large-v2")}
+    assert reports["synthetic-benchmark-large-v2"].leaderboard and not reports["synthetic-benchmark-large-v1"].leaderboard
 
 
 def test_cli_train_missing_and_bad_backends(setup):
