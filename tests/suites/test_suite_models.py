@@ -257,7 +257,8 @@ def test_every_repository_suite_loads_and_expands(tmp_path):
     assert sequence_ids(dict(zip(command, command[1:]))["--sequences"]) == grown[0].sequences
     reports = {name: load_suite(REPO / "suites" / f"{name}.toml").report
                for name in ("synthetic-benchmark-large-v1", "synthetic-benchmark-large-v2")}
-    assert reports["synthetic-benchmark-large-v2"].leaderboard and not reports["synthetic-benchmark-large-v1"].leaderboard
+    on_board = {name: report.leaderboard for name, report in reports.items()}
+    assert on_board == {"synthetic-benchmark-large-v1": False, "synthetic-benchmark-large-v2": True}
 
 
 def test_cli_train_missing_and_bad_backends(setup):
