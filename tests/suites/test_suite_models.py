@@ -173,7 +173,6 @@ def test_moved_output_folder_still_resumes_with_out_paths(setup, monkeypatch):
     assert ran == []
 
 
-
 def test_tables_spell_out_paths_as_the_suite_does_wherever_it_ran(setup):
     """A parameter made from `{out}` reads the same in a table whichever folder the suite ran in (a
     revalidation builds its tables in a scratch folder); other paths are left as they are."""
@@ -185,6 +184,7 @@ def test_tables_spell_out_paths_as_the_suite_does_wherever_it_ran(setup):
         shown.append(json.loads(dict(zip(board["cell"], board["params"]))["weighted"]))
     assert shown[0] == shown[1]
     assert shown[0]["note"] == "{out}/cache" and shown[0]["weights"] == str(tmp / "shipped.pt")
+
 
 def test_bad_train_sections_are_suite_errors(tmp_path):
     base = '''name = "x"\nversion = 1\n[dataset]\nroot = "r"\nsequences = ["00"]\n'''
